@@ -1,0 +1,64 @@
+"""Low-level controllers of the station: gravity feed-forward for the UR5 and the gripper's jaws.
+
+The UR5's joint PD loops run inside the MultibodyPlant (actuator PD gains, solved implicitly by
+the discrete SAP solver, so stiff gains stay stable at a 2 ms step); these systems add what the
+PD loops lack: the torque that holds the arm against gravity, and the mapping from a jaw opening
+to the two finger joints' set points.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+# Finger joints of the gripper model, each moving one jaw by half the opening (metres).
+FINGER_JOINTS = ("left_finger_joint", "right_finger_joint")
+MAX_OPENING = 0.11  # metres between the jaws' pads when fully open
+
+
+class GravityCompensation(LeafSystem):
+    """UR5 joint torques (N m) that cancel gravity at the measured joint positions.
+
+    Input ``ur5_state`` (12: q then v, rad and rad/s); output ``gravity_torque`` (6, N m), in the
+    arm's actuator order. It evaluates gravity on ``control_plant``, a plant that holds the arm and
+    its gripper alone (no objects), so a held payload is left to the PD loops.
+    """
+
+    def __init__(self, control_plant: MultibodyPlant):
+        super().__init__()
+        self._plant = control_plant
+        self._plant_context = control_plant.CreateDefaultContext()
+        nq = control_plant.num_positions()
+        self._nq = nq
+        # B maps actuation to generalised forces; the arm's actuated joints are the first six.
+        self._B = control_plant.MakeActuationMatrix()
+        self.DeclareVectorInputPort("ur5_state", 12)
+        self.DeclareVectorOutputPort("gravity_torque", 6, self._calc_torque)
+
+    def _calc_torque(self, context, output: BasicVector) -> None:
+        x = self.get_input_port().Eval(context)
+        q = np.zeros(self._nq)
+        q[:6] = x[:6]
+        self._plant.SetPositions(self._plant_context, q)
+        tau_g = self._plant.CalcGravityGeneralizedForces(self._plant_context)  # gravity as a force
+        u = np.linalg.lstsq(self._B, -tau_g, rcond=None)[0]
+        output.SetFromVector(u[:6])
+
+
+class GripperController(LeafSystem):
+    """Turns a jaw opening command (metres, 0 = closed) into the fingers' desired joint state.
+
+    Input ``opening`` (1); output ``finger_desired_state`` (4: left and right finger positions,
+    then their zero velocities). Commanding an opening smaller than the held object makes the PD
+    loops squeeze it, up to the finger actuators' effort limit.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("opening", 1)
+        self.DeclareVectorOutputPort("finger_desired_state", 4, self._calc_desired_state)
+
+    def _calc_desired_state(self, context, output: BasicVector) -> None:
+        opening = float(np.clip(self.get_input_port().Eval(context)[0], 0.0, MAX_OPENING))
+        output.SetFromVector([opening / 2, opening / 2, 0.0, 0.0])

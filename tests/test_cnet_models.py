@@ -1,0 +1,312 @@
+"""CNet / V2C captioners, the frame encoders and the video difference map."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from v2c_drake.commands import EOC_ID, PAD_ID, VOCABULARY, decode, encode
+from v2c_drake.cnet.encoder import (
+    EncoderConfig, FeatureExtractor, FrameEncoder, TorchvisionVGG16Features, frames_to_tensor,
+)
+from v2c_drake.cnet.model import CaptionConfig, CNet, load, model_config, uniform_frame_indices
+from v2c_drake.cnet.vdm import video_difference_map, vdm_energy
+from v2c_drake.errors import InputError
+
+torch.set_num_threads(1)
+
+# ---------------------------------------------------------------------------------------------
+# captioner shapes
+
+
+@pytest.mark.parametrize("use_vdm", [True, False])
+def test_shapes(use_vdm):
+    torch.manual_seed(0)
+    m = CNet(CaptionConfig(use_vdm=use_vdm))
+    frames = torch.randn(2, 30, 512)
+    vdm = torch.randn(2, 512) if use_vdm else None
+    captions = torch.tensor([encode("righthand stack red_block on blue_block"),
+                             encode("lefthand wait")])
+    logits, loss = m(frames, vdm, captions)
+    assert logits.shape == (2, 30, len(VOCABULARY))
+    assert loss.ndim == 0 and math.isclose(loss.item(), math.log(len(VOCABULARY)), rel_tol=0.3)
+    assert m.encoder.input_size == 512 and m.encoder.hidden_size == 512
+    assert m.decoder.hidden_size == 512
+    if use_vdm:  # frame and VDM features each feed half of the encoder's input units
+        assert m.frame_proj.out_features == 256 and m.vdm_proj.out_features == 256
+    else:
+        assert m.frame_proj.out_features == 512 and m.vdm_proj is None
+    for ids in (m.greedy(frames, vdm), m.beam_search(frames, vdm, beam=3)):
+        assert ids.shape == (2, 30) and ids.dtype == torch.long
+    with pytest.raises(ValueError):
+        m(frames, None if use_vdm else torch.randn(2, 512), captions)
+
+
+def test_model_config_names():
+    assert model_config("cnet").use_vdm and not model_config("v2c").use_vdm
+    with pytest.raises(InputError, match="cnet or v2c"):
+        model_config("s2vt")
+
+
+def test_uniform_frame_indices():
+    idx = uniform_frame_indices(100, 30)
+    assert idx.shape == (30,) and idx[0] == 0 and idx[-1] == 99
+    assert np.all(np.diff(idx) > 0)
+    short = uniform_frame_indices(10, 30)
+    assert short[0] == 0 and short[-1] == 9 and np.all(np.diff(short) >= 0)
+    assert set(short) == set(range(10))
+    assert list(uniform_frame_indices(1, 3)) == [0, 0, 0]
+
+
+# ---------------------------------------------------------------------------------------------
+# training, decoding, checkpoints
+
+SENTENCES = [
+    "righthand stack red_block on blue_block",
+    "lefthand stack green_block on yellow_block",
+    "righthand place apple on green_plate",
+    "lefthand place kiwi on red_plate",
+    "righthand put lemon into blue_cup",
+    "lefthand put orange_block into red_cup",
+    "righthand wait",
+    "lefthand wait",
+]
+
+
+def _tiny(use_vdm=True):
+    return CaptionConfig(frame_feature_dim=24, vdm_feature_dim=16, use_vdm=use_vdm, hidden=64,
+                         word_embed=32, dropout=0.0)
+
+
+def _fake_clips(config):
+    g = torch.Generator().manual_seed(1)
+    frames = torch.randn(len(SENTENCES), 30, config.frame_feature_dim, generator=g)
+    vdm = torch.randn(len(SENTENCES), config.vdm_feature_dim, generator=g) if config.use_vdm else None
+    captions = torch.tensor([encode(s) for s in SENTENCES])
+    return frames, vdm, captions
+
+
+@pytest.fixture(scope="module")
+def trained():
+    """A tiny CNet fitted to 8 fake clips for 40 Adam steps."""
+    torch.manual_seed(0)
+    config = _tiny()
+    m = CNet(config)
+    frames, vdm, captions = _fake_clips(config)
+    opt = torch.optim.Adam(m.parameters(), lr=1e-2)
+    losses = []
+    for _ in range(40):
+        _, loss = m(frames, vdm, captions)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return m, (frames, vdm, captions), losses
+
+
+def test_training_lowers_loss_and_decoding_reproduces(trained):
+    m, (frames, vdm, captions), losses = trained
+    assert losses[-1] < 0.2 * losses[0]
+    greedy = m.greedy(frames, vdm)
+    assert [decode(row) for row in greedy] == SENTENCES
+    assert torch.equal(greedy, captions)  # words, <eoc>, then <pad>
+    assert m.caption(frames[:3], vdm[:3], beam=3) == SENTENCES[:3]
+
+
+def test_v2c_trains_too():
+    torch.manual_seed(0)
+    config = _tiny(use_vdm=False)
+    m = CNet(config)
+    frames, vdm, captions = _fake_clips(config)
+    opt = torch.optim.Adam(m.parameters(), lr=1e-2)
+    first = None
+    for _ in range(40):
+        _, loss = m(frames, None, captions)
+        first = first or loss.item()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert loss.item() < 0.2 * first
+    assert m.caption(frames, None) == SENTENCES
+
+
+def test_loss_ignores_padding():
+    torch.manual_seed(0)
+    m = CNet(_tiny()).eval()
+    frames, vdm, captions = _fake_clips(m.config)
+    logits, loss = m(frames, vdm, captions)
+    mask = captions != PAD_ID
+    manual = F.cross_entropy(logits[mask], captions[mask])
+    assert torch.allclose(loss, manual)
+    assert (captions == EOC_ID).sum() == len(SENTENCES)  # <eoc> is a target once per caption
+
+
+def test_save_load_round_trip(trained, tmp_path):
+    m, (frames, vdm, _), _ = trained
+    path = tmp_path / "sub" / "cnet.pt"
+    m.save(path)
+    m2 = load(path)
+    assert m2.config == m.config and not m2.training
+    with torch.no_grad():
+        assert torch.equal(m.eval()(frames, vdm)[0], m2(frames, vdm)[0])
+    assert torch.equal(m.greedy(frames, vdm), m2.greedy(frames, vdm))
+    assert sorted(torch.load(path, weights_only=True)) == ["config", "state_dict"]
+    assert [p.name for p in path.parent.iterdir()] == ["cnet.pt"]
+
+
+def test_missing_and_corrupt_checkpoints(tmp_path):
+    with pytest.raises(InputError, match="v2c train cnet --data DIR --model cnet\\|v2c --out FILE"):
+        load(tmp_path / "none.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match=f"{bad}.*v2c train cnet"):
+        load(bad)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(2)}, other)
+    with pytest.raises(InputError, match="other.pt"):
+        load(other)
+    truncated = tmp_path / "trunc.pt"
+    CNet(_tiny()).save(truncated)
+    truncated.write_bytes(truncated.read_bytes()[:1000])
+    with pytest.raises(InputError, match="trunc.pt"):
+        load(truncated)
+
+
+# ---------------------------------------------------------------------------------------------
+# video difference map
+
+
+def _colour_mask(objects, h=120, w=160):
+    """A GNet-style colour mask: each (colour, (y, x)) a 20x20 square, black background."""
+    m = np.zeros((h, w, 3), np.uint8)
+    for colour, (y, x) in objects:
+        m[y:y + 20, x:x + 20] = colour
+    return m
+
+
+def test_vdm_moved_object():
+    red, blue = (217, 26, 26), (26, 77, 230)
+    first = _colour_mask([(red, (10, 10)), (blue, (60, 100))])
+    last = _colour_mask([(red, (70, 40)), (blue, (60, 100))])  # red moved, blue stayed
+    vdm = video_difference_map(first, last)
+    assert vdm.shape == (120, 160, 3) and vdm.dtype == np.uint8
+    assert np.all(vdm[10:30, 10:30] == red)  # where it was
+    assert np.all(vdm[70:90, 40:60] == red)  # where it is
+    assert not vdm[60:80, 100:120].any()  # the static object cancels
+    assert math.isclose(vdm_energy(vdm), 2 * 400 / (120 * 160))
+
+
+def test_vdm_wait_is_near_zero():
+    rng = np.random.default_rng(0)
+    first = _colour_mask([((217, 26, 26), (10, 10)), ((26, 77, 230), (60, 100))])
+    noise = rng.integers(-6, 7, first.shape)
+    last = np.clip(first.astype(int) + noise, 0, 255).astype(np.uint8)
+    vdm = video_difference_map(first, last)
+    assert vdm_energy(vdm) == 0.0
+    assert vdm_energy(video_difference_map(first, first)) == 0.0
+    with pytest.raises(ValueError):
+        video_difference_map(first, first[:10])
+
+
+# ---------------------------------------------------------------------------------------------
+# frame encoders
+
+
+def test_frame_encoder():
+    torch.manual_seed(0)
+    enc = FrameEncoder(EncoderConfig())
+    x = torch.rand(2, 3, 112, 112)
+    assert enc(x).shape == (2, 512)
+    assert enc.classify(x).shape == (2, 17)
+    targets = torch.zeros(2, 17)
+    targets[0, 4] = 1
+    loss = enc.pretrain_loss(x, targets)
+    loss.backward()
+    assert loss.item() > 0 and enc.body[0][0].weight.grad is not None
+    ex = enc.extractor()
+    assert isinstance(ex, FeatureExtractor) and ex.feature_dim == 512
+    frames = np.random.default_rng(0).integers(0, 256, (5, 90, 120, 3), dtype=np.uint8)
+    feats = ex(frames)
+    assert feats.shape == (5, 512) and feats.dtype == torch.float32
+    assert enc.training  # the extractor restores the mode
+
+
+def test_frames_to_tensor():
+    frames = np.full((2, 40, 60, 3), 255, np.uint8)
+    x = frames_to_tensor(frames, 32)
+    assert x.shape == (2, 3, 32, 32) and torch.allclose(x, torch.ones_like(x))
+    y = frames_to_tensor(frames, (16, 24), imagenet_normalise=True, center_crop=True)
+    assert y.shape == (2, 3, 16, 24)
+    assert math.isclose(y[0, 0, 0, 0].item(), (1 - 0.485) / 0.229, rel_tol=1e-5)
+    with pytest.raises(ValueError):
+        frames_to_tensor(frames.astype(np.float32), 32)
+
+
+# torchvision.models.vgg16().state_dict(): its key names and shapes, written out independently
+_TV_CONVS = [(0, 3, 64), (2, 64, 64), (5, 64, 128), (7, 128, 128), (10, 128, 256), (12, 256, 256),
+             (14, 256, 256), (17, 256, 512), (19, 512, 512), (21, 512, 512), (24, 512, 512),
+             (26, 512, 512), (28, 512, 512)]
+_TV_FCS = [(0, 25088, 4096), (3, 4096, 4096), (6, 4096, 1000)]
+
+
+def _torchvision_shapes(fc8=True):
+    shapes = {}
+    for i, c_in, c_out in _TV_CONVS:
+        shapes[f"features.{i}.weight"] = (c_out, c_in, 3, 3)
+        shapes[f"features.{i}.bias"] = (c_out,)
+    for i, d_in, d_out in _TV_FCS[:3 if fc8 else 2]:
+        shapes[f"classifier.{i}.weight"] = (d_out, d_in)
+        shapes[f"classifier.{i}.bias"] = (d_out,)
+    return shapes
+
+
+@pytest.mark.parametrize("fc8", [True, False])
+def test_vgg16_loads_torchvision_state_dict_strictly(fc8):
+    shapes = _torchvision_shapes(fc8)
+    state = {k: torch.empty(s, device="meta") for k, s in shapes.items()}
+    model = TorchvisionVGG16Features(keep_fc8=fc8, device="meta")
+    assert {k: tuple(v.shape) for k, v in model.state_dict().items()} == shapes
+    model.load_state_dict(state, strict=True)
+    wrong = dict(state)
+    wrong["classifier.3.weight"] = torch.empty(4096, 4095, device="meta")
+    with pytest.raises(RuntimeError):
+        model.load_state_dict(wrong, strict=True)
+
+
+def test_vgg16_fc7_features_match_a_functional_vgg16():
+    """Load generated weights and compare with VGG16 written out in torch.nn.functional."""
+    g = torch.Generator().manual_seed(0)
+    state = {}
+    for k, s in _torchvision_shapes(fc8=False).items():
+        fan_in = math.prod(s[1:]) if len(s) > 1 else 1
+        state[k] = torch.randn(s, generator=g) * math.sqrt(2.0 / fan_in) if len(s) > 1 else \
+            torch.randn(s, generator=g) * 0.01
+    model = TorchvisionVGG16Features(keep_fc8=False, device="meta").to_empty(device="cpu")
+    model.load_state_dict(state, strict=True)
+    x = torch.randn(1, 3, 64, 64, generator=g)
+    with torch.no_grad():
+        got = model.eval()(x)
+        y = x
+        for n, (i, _, _) in enumerate(_TV_CONVS):
+            y = F.relu(F.conv2d(y, state[f"features.{i}.weight"], state[f"features.{i}.bias"],
+                                padding=1))
+            if n in (1, 3, 6, 9, 12):
+                y = F.max_pool2d(y, 2)
+        y = F.adaptive_avg_pool2d(y, (7, 7)).flatten(1)
+        y = F.relu(F.linear(y, state["classifier.0.weight"], state["classifier.0.bias"]))
+        want = F.relu(F.linear(y, state["classifier.3.weight"], state["classifier.3.bias"]))
+    assert got.shape == (1, 4096)
+    assert torch.allclose(got, want, atol=1e-5, rtol=1e-4)
+    ex = model.extractor()
+    assert isinstance(ex, FeatureExtractor) and ex.feature_dim == 4096
+
+
+def test_vgg16_from_file_errors(tmp_path):
+    with pytest.raises(InputError, match="no such VGG16"):
+        TorchvisionVGG16Features.from_file(tmp_path / "vgg16.pth")
+    bad = tmp_path / "bad.pth"
+    torch.save({"features.0.weight": torch.zeros(64, 3, 3, 3)}, bad)
+    with pytest.raises(InputError, match="bad.pth"):
+        TorchvisionVGG16Features.from_file(bad)

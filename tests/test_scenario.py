@@ -1,0 +1,94 @@
+"""Scenario files: the shipped ones load, and every kind of bad input is one line and exit 2."""
+
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from v2c_drake import cli
+from v2c_drake.errors import InputError
+from v2c_drake.scenario import (REPO_ROOT, load_scenario, load_scenario_text, resolve_placements)
+
+SCENARIOS = sorted((REPO_ROOT / "scenarios").glob("*.yaml"))
+STATION = "directives:\n- add_directives: {file: package://v2c_drake_models/station.dmd.yaml}\n"
+
+
+def test_the_three_required_scenarios_exist():
+    names = {path.stem for path in SCENARIOS}
+    assert {"stack_blocks", "fruit_to_container", "cluttered_table"} <= names
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
+def test_shipped_scenario_loads(path):
+    scenario = load_scenario(path)
+    assert scenario.objects and scenario.demonstrations
+    assert "robot_camera" in scenario.cameras
+
+
+def test_cluttered_table_has_six_or_more_objects_placed_reproducibly():
+    scenario = load_scenario(REPO_ROOT / "scenarios" / "cluttered_table.yaml")
+    first = resolve_placements(scenario)
+    assert len(first) >= 6
+    assert first == resolve_placements(scenario)
+    scenario.random_seed += 1
+    assert first != resolve_placements(scenario)
+
+
+def test_repeated_category_gets_numbered_names():
+    scenario = load_scenario_text(STATION + "objects:\n"
+                                  "- {category: red_block, xy: [0.4, 0.0]}\n"
+                                  "- {category: red_block, xy: [0.5, 0.0]}\n")
+    assert [p.name for p in resolve_placements(scenario)] == ["red_block_1", "red_block_2"]
+
+
+BAD_INPUTS = {
+    "malformed_yaml": ("objects: [ {category: red_block", "malformed scenario"),
+    "unknown_field": ("objcts: []\n", "objcts"),
+    "wrong_type": ("simulation_duration: fast\n", "malformed scenario"),
+    "unknown_category": (STATION + "objects:\n- {category: banana, xy: [0.5, 0.0]}\n",
+                         "objects[0].category: unknown category 'banana'; allowed: pink_block"),
+    "overlap": (STATION + "objects:\n- {category: red_block, xy: [0.5, 0.0]}\n"
+                "- {category: blue_block, xy: [0.52, 0.01]}\n", "objects[1].xy: blue_block"),
+    "off_table": (STATION + "objects:\n- {category: apple, xy: [1.5, 0.0]}\n",
+                  "objects[0].xy: apple at (1.500, 0.000) is off the table"),
+    "no_position": (STATION + "objects:\n- {category: apple}\n", "objects[0]: give either xy"),
+    "missing_model": ("directives:\n- add_model: {name: x, file: package://v2c_drake_models/nope.sdf}\n",
+                      "directives[0].add_model.file: model file"),
+    "drake_models": ("directives:\n- add_model: {name: x, file: package://drake_models/ur/ur5.urdf}\n",
+                     "downloaded at run time"),
+    "bad_tag": ("grasp_detector: !Magic {}\n", "malformed scenario"),
+    "bad_gnet_input": ("grasp_detector: !GNet {input: depth}\n", "grasp_detector.input"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUTS))
+def test_bad_scenario_is_one_line_error_with_exit_2(case, tmp_path, capsys):
+    text, expected = BAD_INPUTS[case]
+    path = tmp_path / f"{case}.yaml"
+    path.write_text(text)
+    assert cli.main(["simulate", str(path), "--html", str(tmp_path / "r.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert str(path) in err and expected in err
+    assert not (tmp_path / "r.html").exists()
+
+
+def test_missing_scenario_file(tmp_path, capsys):
+    assert cli.main(["diagram", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "d.svg")]) == 2
+    assert "no such scenario file" in capsys.readouterr().err
+
+
+def test_exit_code_and_no_traceback_from_the_real_command(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(STATION + "objects:\n- {category: banana, xy: [0.5, 0.0]}\n")
+    done = subprocess.run([sys.executable, "-m", "v2c_drake.cli", "simulate", str(path)],
+                          capture_output=True, text=True, cwd=REPO_ROOT)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1
+    assert done.stdout == ""
+
+
+def test_load_scenario_raises_input_error_for_library_callers(tmp_path):
+    with pytest.raises(InputError, match="no such scenario file"):
+        load_scenario(pathlib.Path(tmp_path) / "missing.yaml")

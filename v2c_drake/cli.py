@@ -1,0 +1,117 @@
+"""The `v2c` command. Each subcommand parses its arguments and calls one library function.
+
+Bad input (a missing file, a malformed scenario, an unknown value) is reported as one line on
+stderr with exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+from v2c_drake.errors import InputError
+
+
+def _simulate(args: argparse.Namespace) -> None:
+    from pydrake.geometry import Meshcat
+
+    from v2c_drake.scenario import load_scenario
+    from v2c_drake.simulation import simulate
+
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None and args.duration <= 0:
+        raise InputError(f"--duration must be > 0 seconds, got {args.duration}")
+    meshcat = None
+    if args.meshcat:
+        meshcat = Meshcat()
+        print(f"Meshcat is live at {meshcat.web_url()}")
+    html = args.html or str(pathlib.Path("out") / f"{pathlib.Path(args.scenario).stem}_replay.html")
+    result = simulate(scenario, duration=args.duration, html=html, meshcat=meshcat, video=args.video)
+    print(f"Simulated {args.scenario} for {result.simulated_s:.1f} s in {result.wall_s:.1f} s "
+          f"(real-time factor {result.real_time_factor:.2f}); the arm held its pose.")
+    for name, moved in result.displacements.items():
+        print(f"  {name:<16} moved {moved * 1000:6.1f} mm")
+    print(f"Replay: {result.html}")
+    if args.video:
+        print(f"Robot camera video ({result.frames} frames): {args.video}")
+
+
+def _diagram(args: argparse.Namespace) -> None:
+    import pydot
+
+    from v2c_drake.io import atomic_path, write_text_atomic
+    from v2c_drake.scenario import load_scenario
+    from v2c_drake.simulation import build_holding_diagram
+
+    out = pathlib.Path(args.out)
+    if out.suffix not in (".svg", ".dot"):
+        raise InputError(f"--out {args.out}: the diagram is written as .svg or .dot")
+    diagram = build_holding_diagram(load_scenario(args.scenario))
+    dot = diagram.GetGraphvizString(max_depth=2)
+    if out.suffix == ".dot":
+        write_text_atomic(out, dot)
+    else:
+        with atomic_path(out) as tmp:
+            pydot.graph_from_dot_data(dot)[0].write_svg(str(tmp))
+    print(f"Wrote the system diagram of {args.scenario} to {out}")
+
+
+def _bench(args: argparse.Namespace) -> None:
+    from v2c_drake.evaluation.bench import METRICS, run_benchmarks
+
+    only = args.only.split(",") if args.only else list(METRICS)
+    unknown = [name for name in only if name not in METRICS]
+    if unknown:
+        raise InputError(f"--only: unknown metric {unknown[0]!r}; allowed: {', '.join(METRICS)}")
+    results = run_benchmarks(only)
+    print(f"{'metric':<24} {'value':>10}")
+    for name, value in results.items():
+        print(f"{name:<24} {value:>10.3f}")
+    if args.json:
+        from v2c_drake.io import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(results, indent=2) + "\n")
+        print(f"Wrote {args.json}")
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="v2c", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    simulate = commands.add_parser("simulate", help="simulate a scenario and write a Meshcat replay")
+    simulate.add_argument("scenario", help="scenario YAML file")
+    simulate.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    simulate.add_argument("--html", help="replay page to write (default: out/<scenario>_replay.html)")
+    simulate.add_argument("--meshcat", action="store_true", help="serve live Meshcat on localhost")
+    simulate.add_argument("--video", help="also write the robot camera's frames to this .mp4")
+    simulate.set_defaults(func=_simulate)
+
+    diagram = commands.add_parser("diagram", help="write the system diagram of a scenario")
+    diagram.add_argument("scenario", help="scenario YAML file")
+    diagram.add_argument("--out", required=True, help="FILE.svg or FILE.dot")
+    diagram.set_defaults(func=_diagram)
+
+    bench = commands.add_parser("bench", help="run the speed benchmark")
+    bench.add_argument("--json", help="write the metrics here as a flat JSON object")
+    bench.add_argument("--only", help="comma-separated metric names (default: all)")
+    bench.set_defaults(func=_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = make_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except InputError as error:
+        print(f"v2c {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"v2c {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

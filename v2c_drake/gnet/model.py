@@ -1,0 +1,248 @@
+"""GNet (paper, section III-A): SegNet for the object mask, the grasp generator on its clusters,
+and the classifier on each cluster's colour mask, trained jointly with L = L_seg + L_cls.
+
+Units and conventions a caller must know:
+
+- Camera images arrive at full size (the paper's 360x480): rgb HxWx3 uint8, depth HxW float32
+  metres. ``preprocess`` turns them into the network's input, (C, h, w) float32 at
+  ``GNetConfig.resolution`` (h, w): rgb / 255, then (for "rgbd") depth / 1.5 m clipped to [0, 1],
+  holes (0, negative, NaN, inf) = 0. RGB is resized with area averaging, depth with nearest
+  neighbour (so holes do not smear into surfaces).
+- The segmentation is computed at ``resolution`` and its logits are upsampled back to the image's
+  full size before the argmax, so clusters, grasps and masks are all in full-size pixels, and the
+  noise threshold is the paper's 200 pixels scaled by full image area relative to 360x480.
+- ``num_classes`` 2 (the paper): the mask is object / background, clusters are 8-connected regions
+  of it. 18 (ours): per-pixel category (0 = background, class index = position in
+  ``CATEGORY_NAMES`` + 1), clusters are taken per category so touching objects stay apart. In both
+  cases the grasp's label and score come from the classifier (softmax probability).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from v2c_drake.errors import InputError
+from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
+from v2c_drake.gnet.colour_mask import classifier_input, colour_mask
+from v2c_drake.gnet.grasp import Grasp, find_clusters, find_clusters_by_label, scaled_min_cluster_pixels
+from v2c_drake.gnet.segnet import SegNet, SegNetConfig
+from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
+
+DEPTH_SCALE_M = 1.5  # depth in metres is divided by this (and clipped to [0, 1])
+INPUT_CHANNELS = {"rgbd": 4, "rgb": 3}
+TRAIN_HINT = "train one with `v2c train gnet --data DIR --out FILE`"
+
+
+@dataclass(frozen=True)
+class GNetConfig:
+    input: str = "rgbd"  # "rgbd" (the paper's GNet-RGBD) or "rgb" (GNet-RGB)
+    segnet: SegNetConfig | None = None  # None: SegNetConfig() with in_channels to match input
+    classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
+    resolution: tuple[int, int] = (180, 240)  # (H, W) the network runs at; images are resized
+    # from their full size (360x480) and the masks resized back
+
+    def __post_init__(self):
+        if self.input not in INPUT_CHANNELS:
+            raise ValueError(f"input {self.input!r} must be one of {sorted(INPUT_CHANNELS)}")
+        channels = INPUT_CHANNELS[self.input]
+        if self.segnet is None:
+            object.__setattr__(self, "segnet", SegNetConfig(in_channels=channels))
+        if self.segnet.in_channels != channels:
+            raise ValueError(f"input {self.input!r} needs segnet.in_channels {channels}, got {self.segnet.in_channels}")
+        if self.segnet.num_classes not in (2, NUM_CLASSES + 1):
+            raise ValueError(f"segnet.num_classes must be 2 or {NUM_CLASSES + 1}, got {self.segnet.num_classes}")
+        if self.classifier.num_classes != NUM_CLASSES:
+            raise ValueError(f"classifier.num_classes must be {NUM_CLASSES}, got {self.classifier.num_classes}")
+        object.__setattr__(self, "resolution", tuple(int(v) for v in self.resolution))
+
+    @property
+    def per_category(self) -> bool:
+        """True when the segmentation labels each pixel with its category (18 classes)."""
+        return self.segnet.num_classes == NUM_CLASSES + 1
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GNetConfig:
+        """Inverse of ``dataclasses.asdict``; unknown keys raise TypeError."""
+        tuples = lambda sub: {k: tuple(v) if isinstance(v, list) else v for k, v in sub.items()}
+        return cls(
+            input=d["input"],
+            segnet=SegNetConfig(**tuples(d["segnet"])),
+            classifier=ClassifierConfig(**tuples(d["classifier"])),
+            resolution=tuple(d["resolution"]),
+        )
+
+
+def preprocess(
+    rgb: np.ndarray,
+    depth: np.ndarray | None = None,
+    *,
+    input: str = "rgbd",
+    resolution: tuple[int, int] | None = (180, 240),
+) -> torch.Tensor:
+    """Camera image -> network input (C, h, w) float32 in [0, 1]; the one way to do it.
+
+    ``rgb``: HxWx3 uint8. ``depth``: HxW float metres (needed for "rgbd", ignored for "rgb").
+    Channels: R, G, B = rgb / 255, then D = depth / 1.5 clipped to [0, 1], holes 0.
+    ``resolution``: (h, w) to resize to, or None to keep HxW.
+    """
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"rgb must be HxWx3 uint8, got {rgb.shape} {rgb.dtype}")
+    H, W = rgb.shape[:2]
+    h, w = (H, W) if resolution is None else resolution
+    resize = (h, w) != (H, W)
+    if resize:
+        rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+    channels = [torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)]  # (3, h, w)
+    if input == "rgbd":
+        if depth is None:
+            raise ValueError("an 'rgbd' GNet needs a depth image")
+        depth = np.asarray(depth, dtype=np.float32)
+        if depth.shape != (H, W):
+            raise ValueError(f"depth {depth.shape} and rgb {(H, W)} differ in size")
+        d = np.where(np.isfinite(depth) & (depth > 0), depth / DEPTH_SCALE_M, 0.0).astype(np.float32)
+        d = np.clip(d, 0.0, 1.0)
+        if resize:
+            d = cv2.resize(d, (w, h), interpolation=cv2.INTER_NEAREST)
+        channels.append(torch.from_numpy(d)[None])  # (1, h, w)
+    elif input != "rgb":
+        raise ValueError(f"input {input!r} must be 'rgbd' or 'rgb'")
+    return torch.cat(channels, dim=0)
+
+
+def segmentation_target(
+    labels: np.ndarray, num_classes: int = 2, resolution: tuple[int, int] | None = (180, 240)
+) -> torch.Tensor:
+    """Per-pixel label image (HxW ints, 0 = background, class index = position in CATEGORY_NAMES
+    + 1) -> (h, w) long target for ``GNet.loss``: object = 1 when ``num_classes`` is 2, the class
+    index when it is 18. Resized with nearest neighbour."""
+    labels = np.asarray(labels)
+    if resolution is not None and labels.shape != tuple(resolution):
+        labels = cv2.resize(labels.astype(np.uint8), resolution[::-1], interpolation=cv2.INTER_NEAREST)
+    target = (labels > 0) if num_classes == 2 else labels
+    return torch.from_numpy(target.astype(np.int64))
+
+
+@dataclass(frozen=True)
+class Detection:
+    """What GNet finds in one image, all at the image's full size.
+
+    ``grasps``: one per cluster, largest first, labelled by the classifier.
+    ``object_mask``: HxW bool, the segmentation (any object). ``colour_mask``: HxWx3 uint8, the
+    image where ``object_mask`` is set, zero elsewhere (paper eq. 2).
+    """
+
+    grasps: list[Grasp]
+    object_mask: np.ndarray
+    colour_mask: np.ndarray
+
+
+class GNet(nn.Module):
+    def __init__(self, config: GNetConfig = GNetConfig()):
+        super().__init__()
+        self.config = config
+        self.segnet = SegNet(config.segnet)
+        self.classifier = Classifier(config.classifier)
+
+    def preprocess(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> torch.Tensor:
+        """``preprocess`` with this network's input kind and resolution: (C, h, w)."""
+        return preprocess(rgb, depth, input=self.config.input, resolution=self.config.resolution)
+
+    def forward(self, images: torch.Tensor, crops: torch.Tensor | None = None):
+        """images (B, C, h, w), crops (N, 3, S, S) -> seg logits (B, K, h, w), class logits (N, 17)."""
+        seg = self.segnet(images)
+        cls = self.classifier(crops) if crops is not None and len(crops) else None
+        return seg, cls
+
+    def loss(self, batch: dict) -> tuple[torch.Tensor, dict[str, float]]:
+        """The multi-task loss L = L_seg + L_cls (paper eqs. 3-5), and its parts as floats.
+
+        ``batch``:
+          "images":      (B, C, h, w) float, ``preprocess`` outputs stacked (h, w = resolution)
+          "seg_target":  (B, h, w) long, ``segmentation_target`` outputs stacked (0..K-1)
+          "crops":       (N, 3, S, S) float, ``classifier_input`` of each ground-truth object's
+                         mask on its full-size rgb image (N may be 0)
+          "crop_labels": (N,) long in 0..16, position of the object's category in CATEGORY_NAMES
+                         (its class index - 1)
+        L_seg is the pixel-wise cross entropy averaged over all B*h*w pixels, L_cls the cross
+        entropy averaged over the N crops (0 when N is 0).
+        """
+        seg, cls = self(batch["images"], batch.get("crops"))
+        seg_loss = F.cross_entropy(seg, batch["seg_target"])
+        if cls is None:
+            cls_loss = seg_loss.new_zeros(())
+        else:
+            cls_loss = F.cross_entropy(cls, batch["crop_labels"])
+        total = seg_loss + cls_loss
+        return total, {"total": total.item(), "seg": seg_loss.item(), "cls": cls_loss.item()}
+
+    @torch.no_grad()
+    def detect(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> Detection:
+        """Grasps in one image: rgb HxWx3 uint8, depth HxW float32 metres (None for "rgb").
+
+        Runs in eval mode (the module's training flag is restored afterwards).
+        """
+        was_training = self.training
+        self.eval()
+        try:
+            H, W = rgb.shape[:2]
+            x = self.preprocess(rgb, depth)[None]  # (1, C, h, w)
+            logits = self.segnet(x)  # (1, K, h, w)
+            logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
+            pred = logits[0].max(0).indices.numpy()  # (H, W) class per pixel (argmax(0) is 20x slower on CPU)
+            object_mask = pred > 0
+            min_px = scaled_min_cluster_pixels(H, W)
+            if self.config.per_category:
+                clusters = find_clusters_by_label(pred, min_px)
+            else:
+                clusters = find_clusters(object_mask, min_px)
+            grasps = []
+            if clusters:
+                size = self.config.classifier.input_size
+                crops = torch.stack([classifier_input(rgb, c.mask, size) for c in clusters])  # (N, 3, S, S)
+                scores, classes = self.classifier(crops).softmax(-1).max(-1)  # (N,), (N,)
+                grasps = [
+                    dataclasses.replace(c.grasp, label=CATEGORY_NAMES[k], score=float(s))
+                    for c, k, s in zip(clusters, classes.tolist(), scores.tolist())
+                ]
+            return Detection(grasps, object_mask, colour_mask(rgb, object_mask))
+        finally:
+            self.train(was_training)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write {"config": asdict(config), "state_dict": ...} to ``path`` atomically."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        try:
+            torch.save({"config": asdict(self.config), "state_dict": self.state_dict()}, tmp)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> GNet:
+        """A GNet from a ``save``d checkpoint, in eval mode; InputError if missing or unreadable."""
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"{path}: no GNet checkpoint there; {TRAIN_HINT}")
+        try:
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+            model = cls(GNetConfig.from_dict(ckpt["config"]))
+            model.load_state_dict(ckpt["state_dict"])
+        except Exception as e:  # anything from unpickling to shape mismatches
+            reason = " ".join(f"{type(e).__name__}: {e}".split())[:200]
+            raise InputError(f"{path}: not a readable GNet checkpoint ({reason}); {TRAIN_HINT}") from e
+        return model.eval()

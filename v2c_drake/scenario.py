@@ -1,0 +1,318 @@
+"""Scenarios: everything that defines one simulated table-top episode, read from YAML.
+
+A scenario is written in Drake's own terms where Drake has them (``directives`` are
+``ModelDirective``s, ``cameras`` are ``CameraConfig``s, ``plant_config`` is a
+``MultibodyPlantConfig``, ``visualization`` a ``VisualizationConfig``), beside the project's own
+fields: the objects on the table, the demonstrations a person performs, and which perception
+blocks to use, chosen by YAML tag (``!GNet {...}``, ``!OracleGrasps {}``) as Drake chooses drivers.
+
+Frames and units: the world frame W has its origin on the table top at the robot's base, +z up,
++x away from the robot across the table. Lengths in metres, angles in degrees in YAML.
+
+(No ``from __future__ import annotations`` here: yaml_load_typed reads the field types at run time.)
+"""
+
+import dataclasses
+import math
+import pathlib
+import typing
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.parsing import ModelDirective, PackageMap
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.sensors import CameraConfig
+from pydrake.visualization import VisualizationConfig
+
+from v2c_drake import labels
+from v2c_drake.errors import InputError
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
+MODELS_PACKAGE_XML = REPO_ROOT / "models" / "package.xml"
+DEFAULT_SCENARIO = REPO_ROOT / "scenarios" / "stack_blocks.yaml"
+
+# The table top in the world frame (metres): the robot stands at the origin near its back edge.
+TABLE_X = (-0.35, 1.05)
+TABLE_Y = (-0.60, 0.60)
+# Gap kept between objects' footprints, and between a footprint and the table edge (metres).
+PLACEMENT_CLEARANCE = 0.01
+
+
+@dataclasses.dataclass
+class PlacementRegion:
+    """A uniformly random placement: x and y ranges (metres, world frame) and yaw (degrees)."""
+
+    x: list[float] = dataclasses.field(default_factory=lambda: [0.35, 0.70])
+    y: list[float] = dataclasses.field(default_factory=lambda: [-0.30, 0.30])
+    yaw_deg: list[float] = dataclasses.field(default_factory=lambda: [-180.0, 180.0])
+
+
+@dataclasses.dataclass
+class ObjectConfig:
+    """One object resting on the table.
+
+    Either ``xy`` (a fixed position, metres, world frame) with ``yaw_deg``, or ``region`` (a random
+    placement drawn with the scenario's seed). ``name`` is the model instance name; it defaults to
+    the category, with a numeric suffix when a category appears more than once.
+    """
+
+    category: str = ""
+    name: str = ""
+    xy: list[float] = dataclasses.field(default_factory=list)
+    yaw_deg: float = 0.0
+    region: PlacementRegion | None = None
+
+
+@dataclasses.dataclass
+class DemonstrationConfig:
+    """One demonstration by a person: the task shown, as a command sentence.
+
+    ``video`` optionally names a recorded clip (mp4/avi) to play instead of rendering one.
+    """
+
+    command: str = ""
+    video: str = ""
+
+
+@dataclasses.dataclass
+class OracleGrasps:
+    """Grasps computed from the simulator's true object poses (no perception)."""
+
+
+@dataclasses.dataclass
+class GNet:
+    """The learned grasp network on the robot camera's images."""
+
+    weights: str = "models/weights/gnet_rgbd.pt"
+    input: str = "rgbd"
+
+
+@dataclasses.dataclass
+class OracleCaption:
+    """The demonstration's true command sentence (no captioning network)."""
+
+
+@dataclasses.dataclass
+class CNet:
+    """The paper's captioning network: frame features fused with the video difference map."""
+
+    weights: str = "models/weights/cnet.pt"
+
+
+@dataclasses.dataclass
+class V2C:
+    """The V2C baseline (Nguyen et al. 2018): frame features only."""
+
+    weights: str = "models/weights/v2c.pt"
+
+
+GraspDetector = typing.Union[OracleGrasps, GNet]
+Captioner = typing.Union[OracleCaption, CNet, V2C]
+
+
+def _default_plant_config() -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="lagged",
+                                contact_model="point")
+
+
+@dataclasses.dataclass
+class Scenario:
+    """One episode: the station's models, the objects, cameras, demonstrations and perception.
+
+    ``cameras`` are the station's own (``robot_camera`` is the one GNet sees through);
+    ``demo_camera`` films the person's demonstration of the same table.
+    """
+
+    random_seed: int = 0
+    simulation_duration: float = 5.0
+    plant_config: MultibodyPlantConfig = dataclasses.field(default_factory=_default_plant_config)
+    directives: list[ModelDirective] = dataclasses.field(default_factory=list)
+    objects: list[ObjectConfig] = dataclasses.field(default_factory=list)
+    cameras: dict[str, CameraConfig] = dataclasses.field(default_factory=dict)
+    # The fixed camera that films the person's demonstrations (not part of the robot's station).
+    demo_camera: CameraConfig = dataclasses.field(default_factory=CameraConfig)
+    demonstrations: list[DemonstrationConfig] = dataclasses.field(default_factory=list)
+    grasp_detector: GraspDetector = dataclasses.field(default_factory=OracleGrasps)
+    captioner: Captioner = dataclasses.field(default_factory=OracleCaption)
+    visualization: VisualizationConfig = dataclasses.field(default_factory=VisualizationConfig)
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectPlacement:
+    """An object's resolved resting pose on the table: position (m) and yaw (rad), world frame."""
+
+    name: str
+    category: str
+    x: float
+    y: float
+    yaw: float
+
+
+def package_map() -> PackageMap:
+    """A PackageMap that resolves ``package://v2c_drake_models/...``."""
+    packages = PackageMap()
+    packages.AddPackageXml(str(MODELS_PACKAGE_XML))
+    return packages
+
+
+def load_scenario(path: str | pathlib.Path) -> Scenario:
+    """Reads and checks a scenario file; any problem is an InputError naming file and field."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such scenario file")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, filename=str(path))
+    except (RuntimeError, ValueError, TypeError, AssertionError) as error:
+        first_line = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
+        raise InputError(f"{path}: malformed scenario: {first_line}") from None
+    check_scenario(scenario, source=str(path))
+    return scenario
+
+
+def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
+    """Like load_scenario, for YAML held in a string (tests, generated scenarios)."""
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except (RuntimeError, ValueError, TypeError, AssertionError) as error:
+        raise InputError(f"{source}: malformed scenario: {str(error).strip().splitlines()[0]}") from None
+    check_scenario(scenario, source=source)
+    return scenario
+
+
+def check_scenario(scenario: Scenario, source: str) -> None:
+    """Raises InputError for content that parses but cannot be built."""
+    if scenario.simulation_duration <= 0:
+        raise InputError(f"{source}: simulation_duration must be > 0 seconds, "
+                         f"got {scenario.simulation_duration}")
+    _check_model_files(scenario.directives, source)
+    for i, obj in enumerate(scenario.objects):
+        field = f"objects[{i}]"
+        if obj.category not in labels.CATEGORY_NAMES:
+            raise InputError(f"{source}: {field}.category: unknown category {obj.category!r}; "
+                             f"allowed: {', '.join(labels.CATEGORY_NAMES)}")
+        if obj.region is None and len(obj.xy) != 2:
+            raise InputError(f"{source}: {field}: give either xy: [x, y] (metres) or a region")
+        if obj.region is not None and obj.xy:
+            raise InputError(f"{source}: {field}: give xy or region, not both")
+        if obj.region is not None:
+            for axis in ("x", "y", "yaw_deg"):
+                bounds = getattr(obj.region, axis)
+                if len(bounds) != 2 or bounds[0] > bounds[1]:
+                    raise InputError(f"{source}: {field}.region.{axis}: expected [min, max], "
+                                     f"got {bounds}")
+    names = [name for name, _ in _instance_names(scenario)]
+    for i, name in enumerate(names):
+        if names.count(name) > 1:
+            raise InputError(f"{source}: objects[{i}].name: {name!r} is used twice; names must be unique")
+    for i, demo in enumerate(scenario.demonstrations):
+        if demo.video and not _resolve(demo.video).is_file():
+            raise InputError(f"{source}: demonstrations[{i}].video: no such file {demo.video!r}")
+    if isinstance(scenario.grasp_detector, GNet) and scenario.grasp_detector.input not in ("rgbd", "rgb"):
+        raise InputError(f"{source}: grasp_detector.input: {scenario.grasp_detector.input!r}; "
+                         f"allowed: rgbd, rgb")
+    # Fixed placements must fit on the table and not overlap; random ones are drawn to fit.
+    resolve_placements(scenario, source=source)
+
+
+def _resolve(path: str) -> pathlib.Path:
+    """A path relative to the repository root unless absolute or found from the current directory."""
+    candidate = pathlib.Path(path)
+    return candidate if candidate.is_absolute() or candidate.exists() else REPO_ROOT / candidate
+
+
+def _check_model_files(directives: list[ModelDirective], source: str) -> None:
+    packages = package_map()
+    for i, directive in enumerate(directives):
+        for kind in ("add_model", "add_directives"):
+            item = getattr(directive, kind)
+            if item is None:
+                continue
+            url = item.file
+            if url.startswith("package://drake_models/"):
+                raise InputError(f"{source}: directives[{i}].{kind}.file: {url!r} is downloaded at run "
+                                 f"time; use package://v2c_drake_models/...")
+            if url.startswith("package://"):
+                package, _, relative = url[len("package://"):].partition("/")
+                if not packages.Contains(package):
+                    raise InputError(f"{source}: directives[{i}].{kind}.file: unknown package "
+                                     f"{package!r}; allowed: v2c_drake_models")
+                file = pathlib.Path(packages.GetPath(package)) / relative
+            else:
+                file = _resolve(url)
+            if not file.is_file():
+                raise InputError(f"{source}: directives[{i}].{kind}.file: model file {url!r} not found")
+
+
+def _instance_names(scenario: Scenario) -> list[tuple[str, ObjectConfig]]:
+    counts = {}
+    for obj in scenario.objects:
+        counts[obj.category] = counts.get(obj.category, 0) + 1
+    seen: dict[str, int] = {}
+    named = []
+    for obj in scenario.objects:
+        if obj.name:
+            named.append((obj.name, obj))
+            continue
+        seen[obj.category] = seen.get(obj.category, 0) + 1
+        suffix = f"_{seen[obj.category]}" if counts[obj.category] > 1 else ""
+        named.append((obj.category + suffix, obj))
+    return named
+
+
+def footprint_fits_table(x: float, y: float, radius: float) -> bool:
+    """Whether a circle of ``radius`` at (x, y) lies on the table top with clearance."""
+    margin = radius + PLACEMENT_CLEARANCE
+    return (TABLE_X[0] + margin <= x <= TABLE_X[1] - margin
+            and TABLE_Y[0] + margin <= y <= TABLE_Y[1] - margin)
+
+
+def resolve_placements(scenario: Scenario, source: str = "<scenario>",
+                       max_tries: int = 500) -> list[ObjectPlacement]:
+    """Every object's resting pose: fixed ones as given, random ones drawn with ``random_seed``.
+
+    Fixed placements are checked first (on the table, no overlap); random placements are then
+    drawn in file order by rejection sampling. The same seed always gives the same placements.
+    """
+    rng = np.random.default_rng(scenario.random_seed)
+    placed: list[tuple[ObjectPlacement, float]] = []
+    named = _instance_names(scenario)
+    order = [i for i, (_, o) in enumerate(named) if o.region is None] + \
+            [i for i, (_, o) in enumerate(named) if o.region is not None]
+    result: dict[int, ObjectPlacement] = {}
+
+    def overlaps(x: float, y: float, radius: float) -> str | None:
+        for other, other_radius in placed:
+            if math.hypot(x - other.x, y - other.y) < radius + other_radius + PLACEMENT_CLEARANCE:
+                return other.name
+        return None
+
+    for i in order:
+        name, obj = named[i]
+        radius = labels.category(obj.category).footprint_radius
+        if obj.region is None:
+            x, y = obj.xy
+            yaw = math.radians(obj.yaw_deg)
+            if not footprint_fits_table(x, y, radius):
+                raise InputError(
+                    f"{source}: objects[{i}].xy: {name} at ({x:.3f}, {y:.3f}) is off the table; "
+                    f"allowed x in [{TABLE_X[0] + radius:.2f}, {TABLE_X[1] - radius:.2f}], "
+                    f"y in [{TABLE_Y[0] + radius:.2f}, {TABLE_Y[1] - radius:.2f}] m")
+            other = overlaps(x, y, radius)
+            if other is not None:
+                raise InputError(f"{source}: objects[{i}].xy: {name} at ({x:.3f}, {y:.3f}) overlaps "
+                                 f"{other}; footprints must be {PLACEMENT_CLEARANCE} m apart")
+        else:
+            region = obj.region
+            for _ in range(max_tries):
+                x = rng.uniform(*region.x)
+                y = rng.uniform(*region.y)
+                yaw = math.radians(rng.uniform(*region.yaw_deg))
+                if footprint_fits_table(x, y, radius) and overlaps(x, y, radius) is None:
+                    break
+            else:
+                raise InputError(f"{source}: objects[{i}].region: found no free place on the table "
+                                 f"for {name} in {max_tries} tries; widen the region or remove objects")
+        placement = ObjectPlacement(name, obj.category, float(x), float(y), float(yaw))
+        placed.append((placement, radius))
+        result[i] = placement
+    return [result[i] for i in range(len(named))]
