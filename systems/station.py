@@ -152,6 +152,12 @@ def make_station(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
     return diagram
 
 
+def object_labels(plant: MultibodyPlant, placements: list[ObjectPlacement]) -> dict[int, str]:
+    """Render label -> category of each object body (Drake labels each body with its index)."""
+    return {int(plant.GetBodyByName("body", plant.GetModelInstanceByName(p.name)).index()): p.category
+            for p in placements}
+
+
 def ur5_default_state(station: Diagram) -> np.ndarray:
     """The UR5's default joint positions (from the scenario's directives) with zero velocity."""
     plant = station.GetSubsystemByName("plant")

@@ -30,7 +30,8 @@ def _simulate(args: argparse.Namespace) -> None:
     html = args.html or str(pathlib.Path("out") / f"{pathlib.Path(args.scenario).stem}_replay.html")
     result = simulate(scenario, duration=args.duration, html=html, meshcat=meshcat, video=args.video)
     print(f"Simulated {args.scenario} for {result.simulated_s:.1f} s in {result.wall_s:.1f} s "
-          f"(real-time factor {result.real_time_factor:.2f}); the arm held its pose.")
+          f"(real-time factor {result.real_time_factor:.2f}).")
+    print(f"  the arm held its home pose: tool0 drifted {result.tool0_drift * 1000:.2f} mm")
     for name, moved in result.displacements.items():
         print(f"  {name:<16} moved {moved * 1000:6.1f} mm")
     print(f"Replay: {result.html}")
@@ -97,7 +98,20 @@ def make_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", help="write the metrics here as a flat JSON object")
     bench.add_argument("--only", help="comma-separated metric names (default: all)")
     bench.set_defaults(func=_bench)
+
+    # Groups of subcommands, one per capability: `v2c data X`, `v2c train X`, `v2c eval X`.
+    data = commands.add_parser("data", help="make a synthetic data set").add_subparsers(
+        dest="data_command", required=True)
+    train = commands.add_parser("train", help="train a network").add_subparsers(
+        dest="train_command", required=True)
+    evaluate = commands.add_parser("eval", help="evaluate a capability").add_subparsers(
+        dest="eval_command", required=True)
+    _add_capability_commands(data, train, evaluate, commands)
     return parser
+
+
+def _add_capability_commands(data, train, evaluate, commands) -> None:
+    """The subcommands of the data, train and eval groups, and the capabilities' own commands."""
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,6 +18,7 @@ import pathlib
 import typing
 
 import numpy as np
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.parsing import ModelDirective, PackageMap
 from pydrake.multibody.plant import MultibodyPlantConfig
@@ -160,21 +161,16 @@ def load_scenario(path: str | pathlib.Path) -> Scenario:
     path = pathlib.Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such scenario file")
-    try:
-        scenario = yaml_load_typed(schema=Scenario, filename=str(path))
-    except (RuntimeError, ValueError, TypeError, AssertionError) as error:
-        first_line = str(error).strip().splitlines()[0] if str(error).strip() else repr(error)
-        raise InputError(f"{path}: malformed scenario: {first_line}") from None
-    check_scenario(scenario, source=str(path))
-    return scenario
+    return load_scenario_text(path.read_text(), source=str(path))
 
 
 def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
     """Like load_scenario, for YAML held in a string (tests, generated scenarios)."""
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
-    except (RuntimeError, ValueError, TypeError, AssertionError) as error:
-        raise InputError(f"{source}: malformed scenario: {str(error).strip().splitlines()[0]}") from None
+    except (yaml.YAMLError, RuntimeError, ValueError, TypeError, AssertionError) as error:
+        message = " ".join(str(error).split()) or type(error).__name__
+        raise InputError(f"{source}: malformed scenario: {message}") from None
     check_scenario(scenario, source=source)
     return scenario
 

@@ -22,10 +22,12 @@ ROBOT_CAMERA = "robot_camera"
 
 @dataclasses.dataclass
 class SimulationResult:
-    """What one simulation did: durations (s), each object's displacement (m), files written."""
+    """What one simulation did: durations (s), how far the arm's flange (tool0) and each object
+    moved from their start (m), and the files written."""
 
     simulated_s: float
     wall_s: float
+    tool0_drift: float
     displacements: dict[str, float]
     html: str | None = None
     frames: int = 0
@@ -57,6 +59,13 @@ def build_holding_diagram(scenario: Scenario, meshcat: Meshcat | None = None) ->
     return builder.Build()
 
 
+def tool0_position(diagram: Diagram, context) -> np.ndarray:
+    """The UR5 flange's origin in the world frame (m)."""
+    plant = diagram.GetSubsystemByName("station").GetSubsystemByName("plant")
+    tool0 = plant.GetFrameByName("tool0")
+    return tool0.CalcPoseInWorld(plant.GetMyContextFromRoot(context)).translation().copy()
+
+
 def object_positions(diagram: Diagram, context, scenario: Scenario) -> dict[str, np.ndarray]:
     """Each object's body origin in the world frame (m)."""
     plant = diagram.GetSubsystemByName("station").GetSubsystemByName("plant")
@@ -82,6 +91,7 @@ def simulate(scenario: Scenario, duration: float | None = None, html: str | None
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     start_positions = object_positions(diagram, context, scenario)
+    p_start_tool0 = tool0_position(diagram, context)
     simulator.Initialize()
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
@@ -91,7 +101,9 @@ def simulate(scenario: Scenario, duration: float | None = None, html: str | None
     end_positions = object_positions(diagram, context, scenario)
     displacements = {name: float(np.linalg.norm(end_positions[name] - start_positions[name]))
                      for name in start_positions}
-    result = SimulationResult(simulated_s=duration, wall_s=wall_s, displacements=displacements)
+    tool0_drift = float(np.linalg.norm(tool0_position(diagram, context) - p_start_tool0))
+    result = SimulationResult(simulated_s=duration, wall_s=wall_s, tool0_drift=tool0_drift,
+                              displacements=displacements)
     if meshcat is not None and html is not None:
         meshcat.StopRecording()
         meshcat.PublishRecording()

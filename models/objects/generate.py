@@ -136,6 +136,16 @@ def _supports(n: int, rho: float, phase: float = 0.0) -> list[Part]:
     ]
 
 
+def _band(n: int, heights, reach: float, rho: float) -> list[Part]:
+    """Rings of n hidden spheres (radius rho) reaching out to radius reach, at the given heights."""
+    c = reach - rho
+    return [
+        Part("sphere", (rho,), (c * math.cos(2 * math.pi * i / n), c * math.sin(2 * math.pi * i / n), z))
+        for z in heights
+        for i in range(n)
+    ]
+
+
 def design(cat: Category):
     """(mass parts with their masses, visual parts, collision parts) for a category."""
     h, r = cat.height, cat.footprint_radius
@@ -155,7 +165,11 @@ def design(cat: Category):
         if cat.name == "pear":
             r_up = 0.025
             shapes = [Part("sphere", (r,), (0, 0, r)), Part("sphere", (r_up,), (0, 0, h - r_up))]
-            spheres = shapes
+            # The pear's centre of mass sits ~1 cm above its lower sphere's centre, so a grasp
+            # across the widest part (one contact point per pad on a sphere) lets it tip about
+            # the grasp axis. Two hidden rings of spheres, proud of the equator by < 1 mm, give
+            # each pad two contacts one above the other, whatever the grasp angle.
+            spheres = shapes + _band(16, (r - 0.006, r + 0.006), r + 0.0008, 0.007)
         elif cat.name in ("kiwi", "lemon"):  # elongated, lying on its side along x
             shapes = [Part("ellipsoid", (r, c, c), (0, 0, c))]
             # Collision: a chain of spheres along x inside the ellipsoid's outline (see below).

@@ -221,3 +221,22 @@ def rectangle_matches(
         angle_difference(pred.closing_angle, truth.closing_angle) <= angle_threshold
         and rectangle_iou(pred, truth) > iou_threshold
     )
+
+
+def grasps_from_instance_image(
+    instances: np.ndarray, categories: dict[int, str], min_cluster_pixels: int = 1
+) -> dict[int, Grasp]:
+    """Ground-truth grasps: for each object instance in an instance image, the minimum-area
+    rectangle of its largest visible cluster, labelled with its category.
+
+    ``instances`` is (H, W) integer, each pixel the id of the object seen there (a Drake label
+    image, whose labels are the plant's body indices); ``categories`` maps the ids of interest to
+    category names (other ids, e.g. the table or the robot, are ignored). Returns id -> Grasp for
+    the instances that are visible with at least ``min_cluster_pixels`` pixels.
+    """
+    grasps = {}
+    for instance_id, name in categories.items():
+        clusters = find_clusters(instances == instance_id, min_cluster_pixels, label=name)
+        if clusters:
+            grasps[instance_id] = clusters[0].grasp
+    return grasps
