@@ -294,3 +294,24 @@ def encode(sentence: str, max_len: int = MAX_WORDS) -> list[int]:
 def decode(ids: Iterable[int]) -> str:
     """The sentence of ``ids`` in the project vocabulary, stopping at <eoc>."""
     return VOCAB.decode(ids)
+
+
+def interpret(sentence: str, on_table: Iterable[str]) -> Task:
+    """The task a captioned sentence asks of the robot, given the categories seen on the table.
+
+    Anything that cannot be carried out safely becomes ``Idle`` with the reason, never motion:
+    a sentence outside the grammar (unknown word, a relation that does not fit its target, such
+    as stacking onto a cup), a ``wait``, an object or target that is not on the table.
+    """
+    try:
+        command = parse(sentence)
+    except CommandError as error:
+        return Idle(f"not understood: {error}")
+    task = task_for(command)
+    if isinstance(task, Idle):
+        return task
+    seen = set(on_table)
+    for role, name in (("object", task.obj), ("target", task.target)):
+        if name not in seen:
+            return Idle(f"the {role} {name} is not on the table")
+    return task

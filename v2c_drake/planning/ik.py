@@ -1,0 +1,111 @@
+"""Inverse kinematics of the UR5 + gripper for one keyframe: the tcp at a pose in the world.
+
+Each keyframe is solved with pydrake's InverseKinematics on the control plant (UR5 and gripper
+alone, see ``systems.station.make_control_plant``): the tcp frame within ``position_tolerance``
+(m) of the wanted position and ``orientation_tolerance`` (rad) of the wanted orientation, the
+fingertips and the wrist kept above the table, seeded with the previous keyframe's solution and
+a quadratic cost towards it (so consecutive keyframes stay on one arm branch and the joints move
+little). The finger joints are not part of the problem (held at zero).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.solvers import Solve
+
+from v2c_drake.planning.grasp_pose import FINGERTIP_BELOW_TCP
+
+TCP_FRAME = "tcp"
+# Points kept above the table: (frame, point in that frame (m), lowest z in the world (m)).
+CLEARANCE_POINTS = (
+    ("left_pad", (0.0, 0.0, FINGERTIP_BELOW_TCP), 0.004),
+    ("right_pad", (0.0, 0.0, FINGERTIP_BELOW_TCP), 0.004),
+    ("wrist_1_link", (0.0, 0.0, 0.0), 0.08),
+    ("wrist_2_link", (0.0, 0.0, 0.0), 0.08),
+    ("wrist_3_link", (0.0, 0.0, 0.0), 0.08),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class IkResult:
+    """One solved keyframe: ``q`` (6 UR5 joint angles, rad), or None when infeasible, with the
+    tcp's errors from the target at the solution (m, rad)."""
+
+    q: np.ndarray | None
+    position_error: float
+    angle_error: float
+
+    @property
+    def success(self) -> bool:
+        return self.q is not None
+
+
+class ArmIk:
+    """Keyframe inverse kinematics on ``control_plant`` (a finalised plant holding the UR5,
+    whose six joints are its first six positions, and the gripper with a ``tcp`` frame)."""
+
+    def __init__(self, control_plant: MultibodyPlant, position_tolerance: float = 1e-3,
+                 orientation_tolerance: float = math.radians(1.0), cost_weight: float = 1.0):
+        self.plant = control_plant
+        self.position_tolerance = position_tolerance
+        self.orientation_tolerance = orientation_tolerance
+        self.cost_weight = cost_weight
+        self._context = control_plant.CreateDefaultContext()
+        self._tcp = control_plant.GetFrameByName(TCP_FRAME)
+        self._nq = control_plant.num_positions()
+        self.lower = control_plant.GetPositionLowerLimits()[:6]
+        self.upper = control_plant.GetPositionUpperLimits()[:6]
+        self.velocity_limits = control_plant.GetVelocityUpperLimits()[:6]
+
+    def tcp_pose(self, q: np.ndarray) -> RigidTransform:
+        """X_WG of the tcp at UR5 joint angles ``q`` (fingers closed)."""
+        self.plant.SetPositions(self._context, self._full(q))
+        return self.plant.CalcRelativeTransform(self._context, self.plant.world_frame(), self._tcp)
+
+    def frame_position(self, frame_name: str, point: tuple[float, float, float],
+                       q: np.ndarray) -> np.ndarray:
+        """p_W (m) of ``point`` fixed in frame ``frame_name`` at joint angles ``q``."""
+        self.plant.SetPositions(self._context, self._full(q))
+        frame = self.plant.GetFrameByName(frame_name)
+        return self.plant.CalcPointsPositions(self._context, frame, np.reshape(point, (3, 1)),
+                                              self.plant.world_frame())[:, 0]
+
+    def solve(self, X_WG: RigidTransform, q_seed: np.ndarray) -> IkResult:
+        """Joint angles that put the tcp at X_WG, starting from (and kept near) ``q_seed``."""
+        ik = InverseKinematics(self.plant, with_joint_limits=True)
+        q = ik.q()
+        world = self.plant.world_frame()
+        p = X_WG.translation()
+        tol = np.full(3, self.position_tolerance)
+        ik.AddPositionConstraint(self._tcp, np.zeros(3), world, p - tol, p + tol)
+        ik.AddOrientationConstraint(world, X_WG.rotation(), self._tcp, RotationMatrix(),
+                                    self.orientation_tolerance)
+        for frame_name, point, z_min in CLEARANCE_POINTS:
+            ik.AddPositionConstraint(self.plant.GetFrameByName(frame_name), np.array(point), world,
+                                     np.array([-np.inf, -np.inf, z_min]), np.full(3, np.inf))
+        prog = ik.get_mutable_prog()
+        seed = self._full(q_seed)
+        prog.AddBoundingBoxConstraint(np.zeros(self._nq - 6), np.zeros(self._nq - 6), q[6:])
+        prog.AddQuadraticErrorCost(self.cost_weight * np.eye(6), seed[:6], q[:6])
+        prog.SetInitialGuess(q, seed)
+        result = Solve(prog)
+        q_sol = result.GetSolution(q)[:6]
+        X = self.tcp_pose(q_sol)
+        position_error = float(np.linalg.norm(X.translation() - p))
+        angle_error = float(X.rotation().InvertAndCompose(X_WG.rotation()).ToAngleAxis().angle())
+        ok = (result.is_success() and position_error <= self.position_tolerance * 1.01 * math.sqrt(3)
+              and angle_error <= self.orientation_tolerance * 1.01)
+        return IkResult(q=q_sol if ok else None, position_error=position_error,
+                        angle_error=angle_error)
+
+    def _full(self, q: np.ndarray) -> np.ndarray:
+        full = np.zeros(self._nq)
+        full[:6] = np.asarray(q)[:6]
+        return full
+

@@ -1,0 +1,402 @@
+"""Synthetic RGBD table scenes for GNet, as the robot camera sees them, rendered fast.
+
+Speed comes from building one MultibodyPlant + SceneGraph per *batch* of images rather than a
+diagram per image. A batch (``SceneBatch``) holds:
+
+- a pool of objects: every category of labels.py once, and ``POOL_EXTRA`` random categories a
+  second time. Each pool object is uniformly scaled by its own factor in [0.9, 1.1] (object size
+  +-10% per batch). Scaling is done by rewriting the category's SDF text in memory (every pose
+  translation and every box size / radius / length / ellipsoid radius multiplied by the factor;
+  collision elements are dropped, only visuals are needed) and parsing the string, so no files
+  are written for the objects.
+- the table top as our own visual box (the station's table spans x -0.35..1.05, y -0.6..0.6, top at
+  z = 0) whose colour is random and, with probability 0.6, textured by a procedural PNG (noise,
+  wood grain or tiles) written to a temporary directory and used as its ``diffuse_map``.
+- RenderEngineVtk with random lights: always a light in the camera frame (the station's default
+  headlight), plus 0-2 directional world lights of random direction, colour and intensity, and
+  shadows on or off.
+
+For each image (``SceneBatch.render``) a subset of 3-10 pool objects (about 7) is posed
+kinematically with ``SetFreeBodyPose`` on the plant's context (no simulation) at random
+non-overlapping poses in the table region the camera sees (``REGION_X``, ``REGION_Y`` bound each
+footprint), including touching neighbours: fruit resting on a plate (on its base, z =
+``PLATE_BASE``) or in a cup (on its floor, z = ``CUP_FLOOR``), and a block flush against a block
+of another category. The others are parked far outside the view. The camera (the scenario's
+``robot_camera``: 480x360, fov_y 45 deg, at (0.52, 0, 0.85) looking down) is jittered by up to
+3 cm and 3 degrees per image, and colour, depth and label images are rendered directly with
+``QueryObject.RenderColorImage`` / ``RenderDepthImage`` / ``RenderLabelImage``.
+
+The depth image then gets Kinect-like noise (Gaussian, sigma(z) = 1.2 mm + 1.9 mm/m^2 (z -
+0.4 m)^2 with z in metres, Nguyen et al. 2012; quantised to 1 mm) and holes (0): dropout in a band
+at depth discontinuities, plus a few random elliptical blobs. The colour image gets mild sensor
+noise. Labels are exact (from the label render, before any noise).
+
+All randomness flows from numpy Generators: ``batch_rng(seed, b)`` for batch b and
+``image_rng(seed, i)`` for image i, so any image can be re-rendered alone (shards are identical
+to a single run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import re
+import tempfile
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from pydrake.geometry import (Box, GeometryInstance, IllustrationProperties, LightParameter,
+                              MakeRenderEngineVtk, PerceptionProperties, RenderEngineVtkParams, Rgba)
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraConfig
+
+from v2c_drake import labels
+from v2c_drake.gnet.grasp import Grasp, grasps_from_instance_image
+from v2c_drake.scenario import DEFAULT_SCENARIO, TABLE_X, TABLE_Y, load_scenario
+
+MODELS = pathlib.Path(__file__).resolve().parents[2] / "models" / "objects"
+POOL_EXTRA = 5  # categories present twice in a batch's pool
+SCALE_RANGE = (0.9, 1.1)  # per-object size factor, per batch
+OBJECTS_PER_IMAGE = (3, 10)  # inclusive
+REGION_X = (0.24, 0.80)  # metres: every object's footprint lies inside this table region, which
+REGION_Y = (-0.38, 0.38)  # the robot camera sees whole even with objects 10 cm tall and jitter
+PLATE_BASE = 0.008  # metres: top of a plate's base disk (models/objects/generate.py)
+CUP_FLOOR = 0.01  # metres: top of a cup's floor; its wall is 5 mm thick
+CUP_WALL = 0.005
+GAP = 0.004  # metres: clearance between footprints of objects that are not touching
+JITTER_M = 0.03  # camera translation jitter, each axis, metres
+JITTER_DEG = 3.0  # camera rotation jitter, each axis, degrees
+PARK_X = 20.0  # parked objects stand at x >= this, far outside the view
+
+
+def batch_rng(seed: int, batch: int) -> np.random.Generator:
+    """The random stream of batch ``batch`` (pool, sizes, table, lights)."""
+    return np.random.default_rng([seed, 0, batch])
+
+
+def image_rng(seed: int, index: int) -> np.random.Generator:
+    """The random stream of image ``index`` (subset, poses, camera jitter, noise)."""
+    return np.random.default_rng([seed, 1, index])
+
+
+def robot_camera_config() -> CameraConfig:
+    """The ``robot_camera`` of the default scenario (stack_blocks.yaml)."""
+    return load_scenario(DEFAULT_SCENARIO).cameras["robot_camera"]
+
+
+@dataclass(frozen=True)
+class PlacedObject:
+    """One object of a rendered image.
+
+    ``instance``: id in the instance image (1..); ``pool_index``: which pool body;
+    ``xyz`` (m) and ``yaw`` (rad): the model frame (footprint centre) in the world;
+    ``scale``: its size factor; ``resting_on``: the instance it stands on/in, or 0 (the table).
+    """
+
+    category: str
+    instance: int
+    pool_index: int
+    xyz: tuple[float, float, float]
+    yaw: float
+    scale: float
+    resting_on: int = 0
+
+
+@dataclass
+class RenderedImage:
+    """One synthetic image and its ground truth.
+
+    ``rgb`` HxWx3 uint8; ``depth`` HxW float32 metres with noise, 0 = hole; ``instances`` HxW
+    uint16 (0 = background/table, k = ``objects[k-1]``); ``classes`` HxW uint8 class index
+    (0 = background); ``X_WC`` the camera pose (RigidTransform, camera frame: +z forward, +x
+    right, +y down); ``intrinsics`` dict width, height, fx, fy, cx, cy (pixels); ``grasps``
+    instance -> ground-truth Grasp (``grasps_from_instance_image``) of the visible objects.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    instances: np.ndarray
+    classes: np.ndarray
+    objects: list[PlacedObject]
+    X_WC: RigidTransform
+    intrinsics: dict
+    grasps: dict[int, Grasp]
+
+
+_SCALED_TAGS = re.compile(r"<(size|radius|length|radii)>([^<]*)</\1>")
+_POSE = re.compile(r"<pose>([^<]*)</pose>")
+_COLLISION = re.compile(r"<collision .*?</collision>", re.S)
+
+
+def scaled_sdf(category: str, scale: float, model_name: str) -> str:
+    """The category's SDF (visuals only) uniformly scaled by ``scale``, renamed ``model_name``."""
+    text = (MODELS / f"{category}.sdf").read_text()
+    text = _COLLISION.sub("", text)
+
+    def scale_numbers(s: str, n: int | None = None) -> str:
+        values = s.split()
+        k = len(values) if n is None else n
+        return " ".join([f"{float(v) * scale:.9g}" for v in values[:k]] + values[k:])
+
+    text = _SCALED_TAGS.sub(lambda m: f"<{m[1]}>{scale_numbers(m[2])}</{m[1]}>", text)
+    text = _POSE.sub(lambda m: f"<pose>{scale_numbers(m[1], 3)}</pose>", text)
+    return text.replace(f'<model name="{category}">', f'<model name="{model_name}">', 1)
+
+
+def table_texture(rng: np.random.Generator, base: np.ndarray, size: int = 256) -> np.ndarray:
+    """A random procedural table texture (size x size x 3 uint8, RGB) around colour ``base``
+    (linear RGB in [0, 1]): smooth noise, wood grain or tiles."""
+    kind = rng.choice(["noise", "wood", "tiles"])
+    h = np.zeros((size, size), np.float32)
+    for cells, amp in ((4, 0.5), (16, 0.3), (64, 0.2)):  # multi-scale value noise
+        coarse = rng.normal(0, 1, (cells, cells)).astype(np.float32)
+        h += amp * cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC)
+    if kind == "wood":
+        y = np.arange(size, dtype=np.float32)[:, None]
+        h = np.sin(2 * np.pi * (y / rng.uniform(8, 30) + 0.6 * h)) + 0.3 * h
+    elif kind == "tiles":
+        n = int(rng.integers(2, 6))
+        yy, xx = np.mgrid[0:size, 0:size]
+        grout = ((yy % (size // n)) < 3) | ((xx % (size // n)) < 3)
+        h = 0.3 * h
+        h[grout] = -2.0
+    contrast = rng.uniform(0.04, 0.15)
+    img = np.clip(base[None, None, :] * (1 + contrast * h[..., None]), 0, 1)
+    return (img * 255).astype(np.uint8)
+
+
+class SceneBatch:
+    """One plant + SceneGraph + renderer holding a batch's object pool, table and lights.
+
+    ``SceneBatch(rng)`` draws the batch's randomness from ``rng`` (use ``batch_rng``);
+    ``render(rng)`` renders one image from an image's stream (use ``image_rng``).
+    """
+
+    def __init__(self, rng: np.random.Generator, camera: CameraConfig | None = None):
+        camera = robot_camera_config() if camera is None else camera
+        self._color_camera, self._depth_camera = camera.MakeCameras()
+        self._X_WC0 = camera.X_PB.GetDeterministicValue() @ camera.X_BC.GetDeterministicValue()
+        self._tmp = tempfile.TemporaryDirectory(prefix="v2c_gnet_")
+
+        names = list(labels.CATEGORY_NAMES)
+        names += list(rng.choice(labels.CATEGORY_NAMES, POOL_EXTRA, replace=False))
+        self.pool = names  # category of each pool body
+        self.scales = rng.uniform(*SCALE_RANGE, len(names))
+
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        scene_graph.AddRenderer(self._color_camera.core().renderer_name(),
+                                MakeRenderEngineVtk(self._render_params(rng, camera)))
+        parser = Parser(plant)
+        self._bodies = []
+        for k, (name, s) in enumerate(zip(names, self.scales)):
+            model = parser.AddModelsFromString(scaled_sdf(name, float(s), f"pool_{k}"), "sdf")[0]
+            self._bodies.append(plant.GetBodyByName("body", model))
+        self._add_table(plant, rng)
+        plant.Finalize()
+        self._label_of_body = {int(b.index()): k for k, b in enumerate(self._bodies)}
+        diagram = builder.Build()
+        self._plant, self._scene_graph = plant, scene_graph
+        self._context = diagram.CreateDefaultContext()
+        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
+        self._sg_context = scene_graph.GetMyContextFromRoot(self._context)
+        self._world = scene_graph.world_frame_id()
+        self._diagram = diagram
+
+    def _render_params(self, rng: np.random.Generator, camera: CameraConfig) -> RenderEngineVtkParams:
+        params = RenderEngineVtkParams()
+        params.default_clear_color = camera.background.rgba[:3]
+        warm = lambda: Rgba(*np.clip(rng.normal(1.0, 0.06, 3), 0.8, 1.0), 1.0)
+        lights = [LightParameter(type="directional", frame="camera", color=warm(),
+                                 intensity=float(rng.uniform(0.5, 1.0)), direction=[0, 0, 1])]
+        for _ in range(int(rng.integers(0, 3))):
+            d = np.array([rng.normal(0, 0.5), rng.normal(0, 0.5), -1.0])
+            lights.append(LightParameter(type="directional", frame="world", color=warm(),
+                                         intensity=float(rng.uniform(0.2, 0.7)),
+                                         direction=(d / np.linalg.norm(d)).tolist()))
+        params.lights = lights
+        params.cast_shadows = bool(rng.random() < 0.5) and len(lights) > 1
+        params.exposure = float(rng.uniform(0.0, 0.3))
+        return params
+
+    def _add_table(self, plant, rng: np.random.Generator) -> None:
+        palette = [(0.62, 0.45, 0.28), (0.75, 0.60, 0.42), (0.45, 0.30, 0.18), (0.85, 0.85, 0.82),
+                   (0.55, 0.55, 0.55), (0.30, 0.30, 0.32), (0.70, 0.68, 0.60), (0.25, 0.35, 0.45)]
+        base = np.array(palette[rng.integers(len(palette))]) * rng.uniform(0.8, 1.15, 3)
+        base = np.clip(base, 0.05, 0.95)
+        X_WT = RigidTransform([(TABLE_X[0] + TABLE_X[1]) / 2, (TABLE_Y[0] + TABLE_Y[1]) / 2, -0.02])
+        shape = Box(TABLE_X[1] - TABLE_X[0], TABLE_Y[1] - TABLE_Y[0], 0.04)
+        # One GeometryInstance with both roles: illustration (plain colour) and perception
+        # (texture or colour); the plant labels it with the world body's index, which no object has.
+        instance = GeometryInstance(X_WT, shape, "table_top")
+        illustration = IllustrationProperties()
+        illustration.AddProperty("phong", "diffuse", Rgba(*base, 1.0))
+        perception = PerceptionProperties()
+        if rng.random() < 0.6:
+            path = pathlib.Path(self._tmp.name) / "table.png"
+            cv2.imwrite(str(path), cv2.cvtColor(table_texture(rng, base), cv2.COLOR_RGB2BGR))
+            perception.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
+            perception.AddProperty("phong", "diffuse_map", str(path))
+        else:
+            perception.AddProperty("phong", "diffuse", Rgba(*base, 1.0))
+        instance.set_illustration_properties(illustration)
+        instance.set_perception_properties(perception)
+        plant.RegisterVisualGeometry(plant.world_body(), instance)
+
+    # ------------------------------------------------------------------------------------------
+
+    def radius(self, k: int) -> float:
+        return labels.category(self.pool[k]).footprint_radius * float(self.scales[k])
+
+    def height(self, k: int) -> float:
+        return labels.category(self.pool[k]).height * float(self.scales[k])
+
+    def arrange(self, rng: np.random.Generator) -> list[PlacedObject]:
+        """A random arrangement of 3-10 pool objects (see the module docstring)."""
+        n = int(rng.integers(OBJECTS_PER_IMAGE[0], OBJECTS_PER_IMAGE[1] + 1))
+        chosen = [int(k) for k in rng.permutation(len(self.pool))[:n]]
+        placed: list[PlacedObject] = []
+        table_footprints: list[tuple[float, float, float]] = []  # (x, y, r) standing on the table
+        occupied: set[int] = set()  # instances that already carry something
+
+        def free(x, y, r, skip=()):
+            if not (REGION_X[0] + r <= x <= REGION_X[1] - r and REGION_Y[0] + r <= y <= REGION_Y[1] - r):
+                return False
+            return all(math.hypot(x - fx, y - fy) >= r + fr + GAP
+                       for j, (fx, fy, fr) in enumerate(table_footprints) if j not in skip)
+
+        for k in chosen:
+            cat = labels.category(self.pool[k])
+            r, s = self.radius(k), float(self.scales[k])
+            instance = len(placed) + 1
+            pose = None
+            if rng.random() < 0.5:
+                pose = self._touching(rng, k, cat, placed, occupied, free)
+            if pose is None:
+                for _ in range(50):
+                    x, y = rng.uniform(*REGION_X), rng.uniform(*REGION_Y)
+                    if free(x, y, r):
+                        pose = (x, y, 0.0, rng.uniform(-math.pi, math.pi), 0)
+                        break
+            if pose is None:
+                continue
+            x, y, z, yaw, on = pose
+            if on:
+                occupied.add(on)
+            if on == 0:
+                table_footprints.append((x, y, r))
+            placed.append(PlacedObject(cat.name, instance, k, (x, y, z), yaw, s, on))
+        # the footprint of a block placed against a block is approximated by its circle for later
+        # objects; the block pair itself is checked face to face in _touching
+        return placed
+
+    def _touching(self, rng, k, cat, placed, occupied, free):
+        """A pose (x, y, z, yaw, resting_on) touching an already placed object, or None."""
+        r = self.radius(k)
+        candidates = [p for p in placed if p.resting_on == 0 and p.instance not in occupied
+                      and p.category != cat.name]
+        rng.shuffle(candidates)
+        for base in candidates:
+            bcat = labels.category(base.category)
+            br = self.radius(base.pool_index)
+            bx, by, _ = base.xyz
+            if cat.kind == "fruit" and bcat.kind == "plate":
+                reach = max(0.0, br - r - 0.012 * base.scale)
+                a, d = rng.uniform(-math.pi, math.pi), reach * math.sqrt(rng.random())
+                return (bx + d * math.cos(a), by + d * math.sin(a), PLATE_BASE * base.scale,
+                        rng.uniform(-math.pi, math.pi), base.instance)
+            if cat.kind == "fruit" and bcat.kind == "cup":
+                inner = br - (CUP_WALL + 0.001) * base.scale
+                if r < inner - 0.002:
+                    reach = inner - r - 0.001
+                    a = rng.uniform(-math.pi, math.pi)
+                    return (bx + reach * math.cos(a), by + reach * math.sin(a), CUP_FLOOR * base.scale,
+                            rng.uniform(-math.pi, math.pi), base.instance)
+            if cat.kind == "block" and bcat.kind == "block":
+                side = bcat.height * base.scale  # block: height = side
+                own = cat.height * self.scales[k]
+                face = base.yaw + rng.integers(4) * math.pi / 2
+                along = side / 2 + own / 2 + rng.uniform(0.0, 0.002)
+                lateral = rng.uniform(-0.3, 0.3) * side
+                x = bx + along * math.cos(face) - lateral * math.sin(face)
+                y = by + along * math.sin(face) + lateral * math.cos(face)
+                skip = {j for j, p in enumerate(p for p in placed if p.resting_on == 0) if p.instance == base.instance}
+                if free(x, y, r, skip=skip):
+                    return (x, y, 0.0, base.yaw + rng.uniform(-0.05, 0.05), 0)
+        return None
+
+    def render(self, rng: np.random.Generator) -> RenderedImage:
+        """Arranges a random subset of the pool, jitters the camera and renders one image."""
+        objects = self.arrange(rng)
+        used = {p.pool_index: p for p in objects}
+        for k, body in enumerate(self._bodies):
+            p = used.get(k)
+            X_WO = (RigidTransform(RotationMatrix.MakeZRotation(p.yaw), p.xyz) if p is not None
+                    else RigidTransform([PARK_X + 0.5 * k, 0.0, 0.0]))
+            self._plant.SetFreeBodyPose(self._plant_context, body, X_WO)
+        jitter = RigidTransform(RollPitchYaw(np.radians(rng.uniform(-JITTER_DEG, JITTER_DEG, 3))),
+                                np.zeros(3))
+        X_WC = RigidTransform(rng.uniform(-JITTER_M, JITTER_M, 3)) @ self._X_WC0 @ jitter
+        query = self._scene_graph.get_query_output_port().Eval(self._sg_context)
+        rgb = query.RenderColorImage(self._color_camera, self._world, X_WC).data[..., :3]
+        depth = query.RenderDepthImage(self._depth_camera, self._world, X_WC).data[..., 0]
+        label = query.RenderLabelImage(self._color_camera, self._world, X_WC).data[..., 0]
+
+        lut = np.zeros(1 << 16, np.uint16)  # render label (a body index) -> instance id
+        for body_index, k in self._label_of_body.items():
+            if k in used:
+                lut[body_index] = used[k].instance
+        instances = lut[label.astype(np.int64) & 0xFFFF]
+        class_of = np.zeros(len(objects) + 1, np.uint8)
+        for p in objects:
+            class_of[p.instance] = labels.category(p.category).class_index
+        intr = self._color_camera.core().intrinsics()
+        return RenderedImage(
+            rgb=sensor_rgb(rgb, rng),
+            depth=kinect_depth(depth, rng),
+            instances=instances,
+            classes=class_of[instances],
+            objects=objects,
+            X_WC=X_WC,
+            intrinsics=dict(width=intr.width(), height=intr.height(), fx=intr.focal_x(),
+                            fy=intr.focal_y(), cx=intr.center_x(), cy=intr.center_y()),
+            grasps=grasps_from_instance_image(instances, {p.instance: p.category for p in objects}),
+        )
+
+
+def sensor_rgb(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Mild colour-camera effects on an HxWx3 uint8 render: brightness/white-balance gain of
+    +-8% per channel and Gaussian pixel noise of sigma 1-4 grey levels."""
+    gain = rng.uniform(0.92, 1.08, 3).astype(np.float32)
+    noise = rng.normal(0.0, rng.uniform(1.0, 4.0), rgb.shape).astype(np.float32)
+    return np.clip(rgb.astype(np.float32) * gain + noise, 0, 255).astype(np.uint8)
+
+
+def kinect_depth(depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Kinect-like depth (HxW float32 metres, 0 = hole) from an exact depth render (out-of-range
+    pixels inf or 0): axial Gaussian noise sigma(z) = 0.0012 + 0.0019 (z - 0.4)^2 m, rounding to
+    1 mm, dropout of half the pixels in a 1-3 px band around depth discontinuities over 1 cm, and
+    0-5 random elliptical holes 3-15 px across."""
+    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+    valid = z > 0
+    sigma = 0.0012 + 0.0019 * (z - 0.4) ** 2
+    z = np.where(valid, z + rng.normal(0.0, 1.0, z.shape).astype(np.float32) * sigma, 0.0)
+    z = np.round(z * 1000.0) / 1000.0
+    kernel = np.ones((3, 3), np.uint8)
+    jump = (cv2.dilate(z, kernel) - cv2.erode(z, kernel)) > 0.01
+    width = int(rng.integers(1, 4))
+    band = cv2.dilate(jump.astype(np.uint8), np.ones((width, width), np.uint8)) > 0
+    holes = band & (rng.random(z.shape) < 0.5)
+    blobs = np.zeros(z.shape, np.uint8)
+    H, W = z.shape
+    for _ in range(int(rng.integers(0, 6))):
+        centre = (int(rng.integers(W)), int(rng.integers(H)))
+        axes = (int(rng.integers(2, 8)), int(rng.integers(2, 8)))
+        cv2.ellipse(blobs, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+    z[holes | (blobs > 0) | ~valid] = 0.0
+    return z.astype(np.float32)
