@@ -82,13 +82,11 @@ def add_station_models(plant: MultibodyPlant, scenario: Scenario) -> list[Object
 
 def _set_gains(plant: MultibodyPlant, instance_name: str, joints: tuple[str, ...],
                gains: PdGains) -> None:
+    """PD gains on the actuators of ``joints`` (each actuator is named like its joint)."""
     instance = plant.GetModelInstanceByName(instance_name)
-    for joint_name, kp, kd in zip(joints, gains.kp, gains.kd):
-        joint = plant.GetJointByName(joint_name, instance)
-        for actuator_index in plant.GetJointActuatorIndices(instance):
-            actuator = plant.get_joint_actuator(actuator_index)
-            if actuator.joint().index() == joint.index():
-                actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
+    for joint_name, kp, kd in zip(joints, gains.kp, gains.kd, strict=True):
+        actuator = plant.GetJointActuatorByName(joint_name, instance)
+        actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
 
 
 def make_control_plant(scenario: Scenario) -> MultibodyPlant:

@@ -150,7 +150,7 @@ def test_friction_and_collision_filters(gripper):
         assert inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(name, instance).index()), Role.kIllustration)
 
 
-@pytest.mark.parametrize("name, grasp_height", [("red_block", 0.025), ("pear", 0.04)])
+@pytest.mark.parametrize("name, grasp_height", [("red_block", 0.025), ("pear", 0.05)])
 def test_grasp_and_lift(name, grasp_height):
     """Fingers pointing down on a vertical slide: close on an object on the table, lift it 10 cm."""
     config = MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="sap", contact_model="point")

@@ -97,7 +97,7 @@ def test_fixed_transforms_at_zero(ur5):
     # Establish the DH-frame-6-to-tool0 transform from q = 0 and check it is the stated constant.
     X_DH6_Tool0_measured = dh_forward(np.zeros(6)).inverse() @ X_BaseLink_DHBase.inverse() @ X_BaseLink_Tool0
     assert X_DH6_Tool0_measured.IsNearlyEqualTo(X_DH6_Tool0, 1e-9)
-    # At q = 0 the arm is stretched out along base_link's +x, with the flange at y = d4 + d6... as UR.
+    # At q = 0 the arm is stretched out along base_link +x: tool0 at (-a2 - a3, d4 + d6, d1 - d5).
     np.testing.assert_allclose(
         X_BaseLink_Tool0.translation(), [0.425 + 0.39225, 0.10915 + 0.0823, 0.089159 - 0.09465], atol=1e-9
     )

@@ -62,6 +62,11 @@ class ArmIk:
         self.lower = control_plant.GetPositionLowerLimits()[:6]
         self.upper = control_plant.GetPositionUpperLimits()[:6]
         self.velocity_limits = control_plant.GetVelocityUpperLimits()[:6]
+        # +1 when turning the last wrist joint turns the tcp positively about its own z axis.
+        q_home = control_plant.GetPositions(self._context)[:6]
+        R_turned = self.tcp_pose(q_home + [0, 0, 0, 0, 0, 0.1]).rotation()
+        R = (self.tcp_pose(q_home).rotation().inverse() @ R_turned).matrix()
+        self._wrist_sign = 1.0 if math.atan2(R[1, 0], R[0, 0]) > 0 else -1.0
 
     def tcp_pose(self, q: np.ndarray) -> RigidTransform:
         """X_WG of the tcp at UR5 joint angles ``q`` (fingers closed)."""
@@ -76,8 +81,34 @@ class ArmIk:
         return self.plant.CalcPointsPositions(self._context, frame, np.reshape(point, (3, 1)),
                                               self.plant.world_frame())[:, 0]
 
+    def aligned_seed(self, X_WG: RigidTransform, q: np.ndarray) -> np.ndarray:
+        """``q`` (6, rad) turned towards X_WG: the shoulder pan turned by the change in the tcp's
+        azimuth about the base (which swings the whole arm rigidly about the world z axis; the
+        base stands at the world origin), then the last wrist joint by the remaining turn about
+        the tcp's z axis."""
+        q = np.array(q, dtype=float)[:6]
+        p_now = self.tcp_pose(q).translation()
+        p_goal = X_WG.translation()
+        turn = _wrap(math.atan2(p_goal[1], p_goal[0]) - math.atan2(p_now[1], p_now[0]))
+        # Of the pan angles that give this azimuth, the nearest one at least 1 rad inside the
+        # joint's limits (so the solver has room to move it).
+        pans = [q[0] + turn + k * 2 * math.pi for k in (-1, 0, 1)]
+        inside = [p for p in pans if self.lower[0] + 1.0 <= p <= self.upper[0] - 1.0] or pans
+        q[0] = min(inside, key=lambda p: abs(p - q[0]))
+        q[5] += self.wrist_turn(X_WG, q)
+        return q
+
+    def wrist_turn(self, X_WG: RigidTransform, q: np.ndarray) -> float:
+        """The turn of the last wrist joint (rad, in [-pi, pi]) that best aligns the tcp at
+        ``q`` with X_WG's orientation about the tcp's z axis."""
+        R_GgoalG = self.tcp_pose(q).rotation().inverse() @ X_WG.rotation()
+        R = R_GgoalG.matrix()
+        return _wrap(math.atan2(R[1, 0], R[0, 0]) * self._wrist_sign)
+
     def solve(self, X_WG: RigidTransform, q_seed: np.ndarray) -> IkResult:
-        """Joint angles that put the tcp at X_WG, starting from (and kept near) ``q_seed``."""
+        """Joint angles that put the tcp at X_WG, starting from (and kept near) ``q_seed``
+        turned towards the target (``aligned_seed``)."""
+        q_seed = self.aligned_seed(X_WG, q_seed)
         ik = InverseKinematics(self.plant, with_joint_limits=True)
         q = ik.q()
         world = self.plant.world_frame()
@@ -109,3 +140,8 @@ class ArmIk:
         full[:6] = np.asarray(q)[:6]
         return full
 
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` (rad) wrapped into [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi

@@ -207,21 +207,22 @@ class SceneBatch:
         self._sg_context = scene_graph.GetMyContextFromRoot(self._context)
         self._world = scene_graph.world_frame_id()
         self._diagram = diagram
+        intr = self._color_camera.core().intrinsics()
+        self._noise = rng.standard_normal((intr.height(), intr.width(), 3), dtype=np.float32)
 
     def _render_params(self, rng: np.random.Generator, camera: CameraConfig) -> RenderEngineVtkParams:
         params = RenderEngineVtkParams()
         params.default_clear_color = camera.background.rgba[:3]
         warm = lambda: Rgba(*np.clip(rng.normal(1.0, 0.06, 3), 0.8, 1.0), 1.0)
         lights = [LightParameter(type="directional", frame="camera", color=warm(),
-                                 intensity=float(rng.uniform(0.5, 1.0)), direction=[0, 0, 1])]
+                                 intensity=float(rng.uniform(0.8, 1.2)), direction=[0, 0, 1])]
         for _ in range(int(rng.integers(0, 3))):
             d = np.array([rng.normal(0, 0.5), rng.normal(0, 0.5), -1.0])
             lights.append(LightParameter(type="directional", frame="world", color=warm(),
                                          intensity=float(rng.uniform(0.2, 0.7)),
                                          direction=(d / np.linalg.norm(d)).tolist()))
         params.lights = lights
-        params.cast_shadows = bool(rng.random() < 0.5) and len(lights) > 1
-        params.exposure = float(rng.uniform(0.0, 0.3))
+        params.cast_shadows = bool(rng.random() < 0.3) and len(lights) > 1
         return params
 
     def _add_table(self, plant, rng: np.random.Generator) -> None:
@@ -357,7 +358,7 @@ class SceneBatch:
             class_of[p.instance] = labels.category(p.category).class_index
         intr = self._color_camera.core().intrinsics()
         return RenderedImage(
-            rgb=sensor_rgb(rgb, rng),
+            rgb=sensor_rgb(rgb, rng, self._noise),
             depth=kinect_depth(depth, rng),
             instances=instances,
             classes=class_of[instances],
@@ -369,12 +370,16 @@ class SceneBatch:
         )
 
 
-def sensor_rgb(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def sensor_rgb(rgb: np.ndarray, rng: np.random.Generator, noise: np.ndarray) -> np.ndarray:
     """Mild colour-camera effects on an HxWx3 uint8 render: brightness/white-balance gain of
-    +-8% per channel and Gaussian pixel noise of sigma 1-4 grey levels."""
+    +-8% per channel and Gaussian pixel noise of sigma 1-4 grey levels. ``noise`` is a standard
+    normal field of the image's shape (drawn once per batch), rolled by a random offset per image
+    (drawing fresh normals per image costs more than the render)."""
     gain = rng.uniform(0.92, 1.08, 3).astype(np.float32)
-    noise = rng.normal(0.0, rng.uniform(1.0, 4.0), rgb.shape).astype(np.float32)
-    return np.clip(rgb.astype(np.float32) * gain + noise, 0, 255).astype(np.uint8)
+    shift = (int(rng.integers(rgb.shape[0])), int(rng.integers(rgb.shape[1])))
+    sigma = np.float32(rng.uniform(1.0, 4.0))
+    out = rgb.astype(np.float32) * gain + sigma * np.roll(noise, shift, axis=(0, 1))
+    return np.clip(out, 0, 255).astype(np.uint8)
 
 
 def kinect_depth(depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -400,3 +405,34 @@ def kinect_depth(depth: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         cv2.ellipse(blobs, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
     z[holes | (blobs > 0) | ~valid] = 0.0
     return z.astype(np.float32)
+
+
+BATCH_SIZE = 50  # images per SceneBatch (one plant + renderer)
+
+
+def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard: tuple[int, int] = (0, 1),
+                     batch_size: int = BATCH_SIZE, progress: bool = True) -> tuple[int, int]:
+    """Renders images ``shard[0], shard[0] + shard[1], ...`` below ``images`` into ``out`` (the
+    format of ``v2c_drake.data.gnet_dataset``), skipping complete ones. Image i belongs to batch
+    i // batch_size, whose pool, table and lights come from ``batch_rng(seed, batch)``, and its
+    own draws from ``image_rng(seed, i)``, so any sharding gives the same files. Returns
+    (rendered, skipped)."""
+    from tqdm import tqdm
+
+    from v2c_drake.data.gnet_dataset import is_complete, write_example
+
+    out = pathlib.Path(out)
+    first, step = shard
+    todo = [i for i in range(first, images, step)]
+    pending = [i for i in todo if not is_complete(out, i)]
+    bar = tqdm(total=len(todo), initial=len(todo) - len(pending), unit="img", desc="gnet data",
+               disable=not progress)
+    batch, current = None, None
+    for i in pending:
+        if i // batch_size != current:
+            current = i // batch_size
+            batch = SceneBatch(batch_rng(seed, current))
+        write_example(out, i, seed, batch.render(image_rng(seed, i)))
+        bar.update()
+    bar.close()
+    return len(pending), len(todo) - len(pending)

@@ -1,0 +1,183 @@
+"""The GNet data set on disk (written by `v2c data gnet`), and its torch reader.
+
+Layout: one directory, five files per image ``NNNNNN`` (the image index, 6 digits):
+
+- ``NNNNNN_rgb.png``: 480x360 (W x H) colour image, 8-bit RGB.
+- ``NNNNNN_depth.png``: depth along the camera's optical axis, 16-bit unsigned, millimetres,
+  0 = no reading (a hole).
+- ``NNNNNN_class.png``: 8-bit class index per pixel, 0 = background (table), category
+  ``labels.CATEGORY_NAMES[c - 1]`` for c in 1..17.
+- ``NNNNNN_instance.png``: 16-bit instance id per pixel, 0 = background, k = ``objects[k-1]``.
+- ``NNNNNN.json``, written last (its presence marks the image complete)::
+
+    {"index": 12, "seed": 0, "split": "train" | "test",
+     "width": 480, "height": 360,
+     "camera": {"X_WC": 4x4 row-major (camera pose in the world; camera +z forward, +x right,
+                        +y down), "fx", "fy", "cx", "cy" (pixels)},
+     "objects": [{"category": "red_block", "class_index": 5, "instance": 1,
+                  "xyz": [x, y, z] (m, model frame = footprint centre, world), "yaw": rad,
+                  "scale": size factor, "resting_on": instance below it or 0 (the table),
+                  "pixels": visible pixel count,
+                  "box": [x, y, w, h] axis-aligned box of the visible pixels (centre and size,
+                         pixels; ``colour_mask.mask_box``) or null when hidden,
+                  "grasp": ground-truth Grasp dict (``grasps_from_instance_image``: min-area
+                           rectangle of the largest visible cluster) or null when hidden}, ...]}
+
+The split is a seeded rule per image (``image_split``): test with probability 0.3, so about
+70/30 train/test. Every file is written atomically; a re-run skips images whose JSON exists.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import cv2
+import numpy as np
+import torch
+
+from v2c_drake.errors import InputError
+from v2c_drake.gnet.colour_mask import classifier_input, mask_box
+from v2c_drake.gnet.grasp import Grasp, scaled_min_cluster_pixels
+from v2c_drake.gnet.model import GNetConfig, preprocess, segmentation_target
+from v2c_drake.io import atomic_path, write_text_atomic
+from v2c_drake.labels import category
+
+TEST_FRACTION = 0.3
+SPLITS = ("train", "test", "all")
+
+
+def image_split(seed: int, index: int) -> str:
+    """"test" for about 30% of images, "train" for the rest, by a rule seeded with (seed, index)."""
+    return "test" if np.random.default_rng([seed, 2, index]).random() < TEST_FRACTION else "train"
+
+
+def stem(root: pathlib.Path, index: int) -> pathlib.Path:
+    return pathlib.Path(root) / f"{index:06d}"
+
+
+def is_complete(root: pathlib.Path, index: int) -> bool:
+    """True when image ``index`` was written completely (its JSON, written last, exists)."""
+    return stem(root, index).with_suffix(".json").is_file()
+
+
+def _write_png(path: pathlib.Path, image: np.ndarray) -> None:
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+            raise OSError(f"could not write {path}")
+
+
+def write_example(root: pathlib.Path, index: int, seed: int, image) -> None:
+    """Writes one ``synth.gnet_scenes.RenderedImage`` as image ``index`` (see the module doc)."""
+    s = stem(root, index)
+    _write_png(s.with_name(s.name + "_rgb.png"), cv2.cvtColor(image.rgb, cv2.COLOR_RGB2BGR))
+    depth_mm = np.clip(np.round(image.depth * 1000.0), 0, 65535).astype(np.uint16)
+    _write_png(s.with_name(s.name + "_depth.png"), depth_mm)
+    _write_png(s.with_name(s.name + "_class.png"), image.classes.astype(np.uint8))
+    _write_png(s.with_name(s.name + "_instance.png"), image.instances.astype(np.uint16))
+    counts = np.bincount(image.instances.ravel(), minlength=len(image.objects) + 1)
+    objects = []
+    for p in image.objects:
+        pixels = int(counts[p.instance])
+        grasp = image.grasps.get(p.instance)
+        objects.append({
+            "category": p.category, "class_index": category(p.category).class_index,
+            "instance": p.instance, "xyz": [float(v) for v in p.xyz], "yaw": float(p.yaw),
+            "scale": float(p.scale), "resting_on": p.resting_on, "pixels": pixels,
+            "box": list(mask_box(image.instances == p.instance)) if pixels else None,
+            "grasp": grasp.to_dict() if grasp is not None else None,
+        })
+    intr = image.intrinsics
+    record = {
+        "index": index, "seed": seed, "split": image_split(seed, index),
+        "width": intr["width"], "height": intr["height"],
+        "camera": {"X_WC": image.X_WC.GetAsMatrix4().tolist(),
+                   **{k: float(intr[k]) for k in ("fx", "fy", "cx", "cy")}},
+        "objects": objects,
+    }
+    write_text_atomic(s.with_suffix(".json"), json.dumps(record, indent=1) + "\n")
+
+
+class Example:
+    """One image read back: rgb HxWx3 uint8, depth HxW float32 metres (0 = hole), classes HxW
+    uint8, instances HxW uint16, record (the JSON dict)."""
+
+    def __init__(self, root: pathlib.Path, index: int):
+        s = stem(root, index)
+        self.record = json.loads(s.with_suffix(".json").read_text())
+        self.rgb = cv2.cvtColor(_read(s.with_name(s.name + "_rgb.png"), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        self.depth = _read(s.with_name(s.name + "_depth.png"), cv2.IMREAD_UNCHANGED).astype(np.float32) / 1000.0
+        self.classes = _read(s.with_name(s.name + "_class.png"), cv2.IMREAD_UNCHANGED)
+        self.instances = _read(s.with_name(s.name + "_instance.png"), cv2.IMREAD_UNCHANGED)
+
+    def visible_objects(self, min_pixels: int | None = None) -> list[dict]:
+        """The objects with at least ``min_pixels`` visible pixels (default: the grasp generator's
+        noise threshold at this image size, so exactly the objects GNet can report)."""
+        if min_pixels is None:
+            min_pixels = scaled_min_cluster_pixels(*self.rgb.shape[:2])
+        return [o for o in self.record["objects"] if o["grasp"] is not None and o["pixels"] >= min_pixels]
+
+    def truth_grasps(self) -> list[Grasp]:
+        return [Grasp.from_dict(o["grasp"]) for o in self.visible_objects()]
+
+
+def _read(path: pathlib.Path, flags: int) -> np.ndarray:
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise InputError(f"{path}: missing or unreadable image; re-run `v2c data gnet` to complete the set")
+    return image
+
+
+def dataset_indices(root: str | pathlib.Path, split: str = "all") -> list[int]:
+    """Indices of the complete images of the set at ``root`` in ``split`` (train, test, all);
+    InputError if the directory holds none."""
+    root = pathlib.Path(root)
+    if split not in SPLITS:
+        raise InputError(f"split {split!r}: allowed {', '.join(SPLITS)}")
+    if not root.is_dir():
+        raise InputError(f"{root}: no such data directory; make one with `v2c data gnet --out {root} --images N`")
+    indices = []
+    for path in sorted(root.glob("[0-9][0-9][0-9][0-9][0-9][0-9].json")):
+        if split == "all" or json.loads(path.read_text())["split"] == split:
+            indices.append(int(path.stem))
+    if not indices:
+        raise InputError(f"{root}: no complete GNet images in split {split!r}; "
+                         f"make some with `v2c data gnet --out {root} --images N`")
+    return indices
+
+
+class GNetDataset(torch.utils.data.Dataset):
+    """Training examples for ``GNet.loss``: item i is a dict with "image" (C, h, w), "seg_target"
+    (h, w), "crops" (n, 3, S, S) and "crop_labels" (n,), for the n visible objects (see
+    ``Example.visible_objects``); batch them with ``collate``."""
+
+    def __init__(self, root: str | pathlib.Path, config: GNetConfig, split: str = "train"):
+        self.root = pathlib.Path(root)
+        self.config = config
+        self.indices = dataset_indices(self.root, split)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, i: int) -> dict:
+        ex = Example(self.root, self.indices[i])
+        c = self.config
+        size = c.classifier.input_size
+        objects = ex.visible_objects()
+        crops = [classifier_input(ex.rgb, ex.instances == o["instance"], size) for o in objects]
+        return {
+            "image": preprocess(ex.rgb, ex.depth, input=c.input, resolution=c.resolution),
+            "seg_target": segmentation_target(ex.classes, c.segnet.num_classes, c.resolution),
+            "crops": torch.stack(crops) if crops else torch.zeros(0, 3, size, size),
+            "crop_labels": torch.tensor([o["class_index"] - 1 for o in objects], dtype=torch.long),
+        }
+
+
+def collate(items: list[dict]) -> dict:
+    """A list of ``GNetDataset`` items -> the batch dict ``GNet.loss`` takes."""
+    return {
+        "images": torch.stack([it["image"] for it in items]),
+        "seg_target": torch.stack([it["seg_target"] for it in items]),
+        "crops": torch.cat([it["crops"] for it in items]),
+        "crop_labels": torch.cat([it["crop_labels"] for it in items]),
+    }

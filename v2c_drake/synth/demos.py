@@ -1,0 +1,514 @@
+"""Synthetic human demonstration clips for CNet: a hand moves one object onto/into another.
+
+Each clip is one seeded draw (``sample_demo(seed, index)``): 3-8 objects of the 17 categories
+(repeats allowed, so look-alikes abound) placed on the table by ``scenario.resolve_placements``,
+a command of the grammar, a skin tone, the demo camera's pose jittered by a few cm/deg, and
+random directional lights. ``render_demo`` builds the scene as a MultibodyPlant + SceneGraph
+without a robot (table, objects, the hand of ``synth.hand``; every body is free and posed per
+frame with ``SetFreeBodyPose``, nothing is simulated) and renders it with
+``QueryObject.RenderColorImage`` from the scenario's ``demo_camera`` at 15 fps, cropped to the
+central square.
+
+The demonstration: the hand enters, reaches the object, closes its fingers, carries it on an arc
+to the target (on top of a block, on a plate, inside a cup), opens, and withdraws. About 5% of
+clips are ``wait``: the hand comes in, hovers and leaves; nothing moves. The first and last
+frames never show the hand.
+
+Which side a hand comes from, in image terms: the demo camera looks straight down with image
+right = world -y and image down = world -x. The ``righthand`` enters from the image's RIGHT
+edge (world -y), the ``lefthand`` from its LEFT edge (world +y); its forearm stays on that side.
+
+Object and target of one clip never share a colour (e.g. no apple on red_plate): the paper's
+VDM differences colour masks, and an object on a same-coloured target leaves no trace there.
+
+On disk (``generate_demos``), per clip ``clips/<clip_id>.mp4`` (OpenCV, mp4v), ``.json`` (the
+command, objects, moved object and target, per-frame hand visibility; written last, so its
+presence marks the clip done) and ``_first.png`` / ``_last.png``: instance images of the first
+and last frame (uint8; 0 = table, background or hand, i + 1 = the json's object i). Then
+``train.txt`` / ``test.txt`` in the IIT-V2C format, a seeded 70/30 split.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+import time
+
+import cv2
+import numpy as np
+from pydrake.geometry import (LightParameter, MakeRenderEngineVtk, RenderEngineVtkParams, Rgba)
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraConfig
+from tqdm import tqdm
+
+from v2c_drake import labels
+from v2c_drake.commands import HANDS, Command
+from v2c_drake.data.iit_v2c import Clip, write_annotations
+from v2c_drake.errors import InputError
+from v2c_drake.io import atomic_path, write_bytes_atomic, write_text_atomic
+from v2c_drake.scenario import (DEFAULT_SCENARIO, ObjectConfig, ObjectPlacement, PlacementRegion,
+                                Scenario, load_scenario, package_map, resolve_placements)
+from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone
+
+FPS = 15
+DURATION_S = (3.0, 6.0)
+WAIT_FRACTION = 0.05
+TEST_FRACTION = 0.3
+NUM_OBJECTS = (3, 8)
+REGION = PlacementRegion(x=[0.30, 0.75], y=[-0.35, 0.35], yaw_deg=[-180.0, 180.0])
+MIN_COLOUR_DISTANCE = 0.25  # max-channel distance of object and target colours (linear RGB)
+ENTRY_Y = 0.80  # |world y| (m) of the palm where the hand enters and leaves, out of view
+TABLE_URL = "package://v2c_drake_models/table/table.sdf"
+# height (m) of the surface an object rests on once placed on/into each target kind
+_REST_HEIGHT = {"block": labels.category("red_block").height, "plate": 0.008, "cup": 0.010}
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoSpec:
+    """Everything random about one clip; ``render_demo`` turns it into frames."""
+
+    clip_id: str
+    seed: int
+    index: int
+    command: str
+    placements: tuple[ObjectPlacement, ...]
+    moved: str | None  # instance name of the moved object (None for wait)
+    target: str | None  # instance name of the target
+    num_frames: int
+    skin_rgba: tuple[float, ...]
+    X_WC: RigidTransform  # the jittered demo camera pose
+    lights: tuple[tuple[tuple[float, ...], float, tuple[float, ...]], ...]  # (direction, intensity, rgb)
+    place_offset: tuple[float, float]  # object's xy on the target, relative to its centre (m)
+    place_yaw: float  # rotation of the object about z during the carry (rad)
+    hover: tuple[float, float]  # a wait clip's hover point (m, world xy)
+
+    @property
+    def hand(self) -> str:
+        return self.command.split()[0]
+
+
+def clip_rng(seed: int, index: int) -> np.random.Generator:
+    """The generator of clip ``index`` of a data set seeded ``seed`` (shards draw the same)."""
+    return np.random.default_rng([seed, index])
+
+
+def _colour_distance(a: str, b: str) -> float:
+    return float(np.max(np.abs(np.subtract(labels.category(a).colour, labels.category(b).colour))))
+
+
+def _pairs(placements) -> list[tuple[ObjectPlacement, ObjectPlacement]]:
+    """(object, target) instance pairs that make a valid command with distinct colours."""
+    out = []
+    for t in placements:
+        if labels.category(t.category).relation is None:
+            continue
+        for o in placements:
+            if o is t or not labels.category(o.category).graspable:
+                continue
+            try:
+                Command.move(o.category, t.category)
+            except InputError:
+                continue  # e.g. a fruit stacked on a block, or a block on one of its kind
+            if _colour_distance(o.category, t.category) >= MIN_COLOUR_DISTANCE:
+                out.append((o, t))
+    return out
+
+
+def sample_demo(seed: int, index: int, camera: CameraConfig) -> DemoSpec:
+    """The clip ``index`` of a data set seeded ``seed``: scene, command, camera, light, hand."""
+    rng = clip_rng(seed, index)
+    wait = rng.uniform() < WAIT_FRACTION
+    hand = HANDS[int(rng.integers(2))]
+    while True:
+        n = int(rng.integers(NUM_OBJECTS[0], NUM_OBJECTS[1] + 1))
+        cats = [labels.CATEGORY_NAMES[int(k)] for k in rng.integers(0, labels.NUM_CLASSES, n)]
+        placements = None
+        while cats:
+            scenario = Scenario(random_seed=int(rng.integers(2**31)),
+                                objects=[ObjectConfig(category=c, region=REGION) for c in cats])
+            try:
+                placements = resolve_placements(scenario, source=f"clip {index}")
+                break
+            except InputError:
+                cats = cats[:-1]  # too crowded: drop one object
+        if placements is None or len(placements) < NUM_OBJECTS[0]:
+            continue
+        pairs = _pairs(placements)
+        if wait or pairs:
+            break
+    if wait:
+        command, moved, target = str(Command.wait(hand)), None, None
+    else:
+        o, t = pairs[int(rng.integers(len(pairs)))]
+        command, moved, target = str(Command.move(o.category, t.category, hand)), o.name, t.name
+    duration = rng.uniform(*DURATION_S)
+    X_WB = camera.X_PB.GetDeterministicValue()
+    jitter = RigidTransform(RollPitchYaw(*np.radians(rng.uniform(-2.0, 2.0, 3))),
+                            rng.uniform(-0.03, 0.03, 3))
+    lights = []
+    for _ in range(int(rng.integers(1, 3))):
+        d = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), -1.0])
+        lights.append((tuple(d / np.linalg.norm(d)), float(rng.uniform(0.6, 1.1)),
+                       tuple(np.clip(1.0 - rng.uniform(0, 0.15, 3), 0, 1))))
+    target_kind = labels.category(next(p for p in placements if p.name == target).category).kind \
+        if target else None
+    reach = {"block": 0.006, "plate": 0.035, "cup": 0.002}.get(target_kind, 0.0)
+    return DemoSpec(
+        clip_id=f"demo_{index:05d}", seed=seed, index=index, command=command,
+        placements=tuple(placements), moved=moved, target=target,
+        num_frames=int(round(duration * FPS)) + 1,
+        skin_rgba=tuple(skin_tone(rng)), X_WC=X_WB @ jitter, lights=tuple(lights),
+        place_offset=tuple(rng.uniform(-reach, reach, 2)), place_yaw=float(rng.uniform(-0.6, 0.6)),
+        hover=(float(rng.uniform(*REGION.x)), float(rng.uniform(*REGION.y))))
+
+
+# ---------------------------------------------------------------------------------------------
+# The hand's motion
+
+
+def _smooth(s: float) -> float:
+    """Minimum-jerk time scaling of s in [0, 1]."""
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Key:
+    t: float  # fraction of the clip's duration
+    p: np.ndarray  # palm position in W (m)
+    yaw: float  # palm heading about world z (rad)
+    closure: float  # finger closure in [0, 1]
+    holding: bool  # the object moves with the palm from this key to the next
+
+
+def _palm_pose(p: np.ndarray, yaw: float) -> RigidTransform:
+    """Palm down, fingers along heading ``yaw``, pitched slightly towards the fingertips."""
+    return RigidTransform(RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeYRotation(0.15), p)
+
+
+def demo_keyframes(spec: DemoSpec, hand: Hand) -> tuple[list[_Key], RigidTransform | None,
+                                                        RigidTransform | None]:
+    """The palm's keyframes, and the moved object's pose in the palm frame (X_PO) while held and
+    its final world pose (X_WO1); both None for a wait clip."""
+    side = -1.0 if spec.hand == "righthand" else 1.0  # world y of the entry edge
+    by_name = {p.name: p for p in spec.placements}
+    L, _, T = hand.shape.palm
+    if spec.moved is None:
+        goal = np.array([*spec.hover, 0.14])
+        start = np.array([goal[0], side * ENTRY_Y, 0.30])
+        yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
+        keys = [_Key(0.0, start, yaw, 0.0, False), _Key(0.45, goal, yaw, 0.0, False),
+                _Key(0.6, goal + [0, 0, 0.02], yaw, 0.2, False), _Key(1.0, start, yaw, 0.0, False)]
+        return keys, None, None
+    obj, target = by_name[spec.moved], by_name[spec.target]
+    h_obj = labels.category(obj.category).height
+    p_obj = np.array([obj.x, obj.y, 0.0])
+    start = np.array([obj.x + 0.05, side * ENTRY_Y, 0.30])
+    yaw = math.atan2(p_obj[1] - start[1], p_obj[0] - start[0])
+    fwd = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    p_grasp = p_obj - fwd * (L / 2 + 0.012) + [0, 0, h_obj + T / 2 + 0.004]
+    X_WP_grasp = _palm_pose(p_grasp, yaw)
+    X_WO0 = RigidTransform(RotationMatrix.MakeZRotation(obj.yaw), p_obj)
+    X_PO = X_WP_grasp.inverse() @ X_WO0
+    rest = _REST_HEIGHT[labels.category(target.category).kind]
+    p_obj1 = np.array([target.x + spec.place_offset[0], target.y + spec.place_offset[1], rest])
+    X_WO1 = RigidTransform(RotationMatrix.MakeZRotation(obj.yaw + spec.place_yaw), p_obj1)
+    X_WP_place = X_WO1 @ X_PO.inverse()
+    p_place = X_WP_place.translation()
+    yaw_place = yaw + spec.place_yaw
+    mid = (p_grasp + p_place) / 2 + [0, 0, 0.16]
+    up = np.array([0, 0, 0.06])
+    end = np.array([p_place[0] + 0.05, side * ENTRY_Y, 0.32])
+    keys = [
+        _Key(0.00, start, yaw, 0.0, False),
+        _Key(0.22, p_grasp + [0, 0, 0.07], yaw, 0.0, False),
+        _Key(0.30, p_grasp, yaw, 0.0, False),
+        _Key(0.38, p_grasp, yaw, 1.0, True),
+        _Key(0.43, p_grasp + up, yaw, 1.0, True),
+        _Key(0.53, mid, (yaw + yaw_place) / 2, 1.0, True),
+        _Key(0.64, p_place + up, yaw_place, 1.0, True),
+        _Key(0.70, p_place, yaw_place, 1.0, False),
+        _Key(0.77, p_place, yaw_place, 0.0, False),
+        _Key(0.83, p_place + [0, 0, 0.07], yaw_place, 0.0, False),
+        _Key(1.00, end, yaw_place, 0.0, False),
+    ]
+    return keys, X_PO, X_WO1
+
+
+def _interpolate(keys: list[_Key], s: float) -> tuple[RigidTransform, float, bool, bool]:
+    """Palm pose, closure, whether the object is held now, and whether it has been released."""
+    for k0, k1 in zip(keys, keys[1:]):
+        if s <= k1.t:
+            a = _smooth((s - k0.t) / (k1.t - k0.t))
+            p = (1 - a) * k0.p + a * k1.p
+            yaw = (1 - a) * k0.yaw + a * k1.yaw
+            closure = (1 - a) * k0.closure + a * k1.closure
+            released = not k0.holding and any(k.holding for k in keys[:keys.index(k0)])
+            return _palm_pose(p, yaw), closure, k0.holding, released
+    last = keys[-1]
+    return _palm_pose(last.p, last.yaw), last.closure, False, True
+
+
+# ---------------------------------------------------------------------------------------------
+# Rendering
+
+
+@dataclasses.dataclass
+class DemoClip:
+    """A rendered clip: ``frames`` uint8 (T, S, S, 3) RGB; instance images of the first and last
+    frame, uint8 (S, S), 0 = none, i + 1 = ``spec.placements[i]``; ``hand_visible`` per frame."""
+
+    spec: DemoSpec
+    frames: np.ndarray
+    first_instances: np.ndarray
+    last_instances: np.ndarray
+    hand_visible: list[bool]
+
+
+def demo_camera() -> CameraConfig:
+    """The demo camera of the default scenario (scenarios/stack_blocks.yaml)."""
+    return load_scenario(DEFAULT_SCENARIO).demo_camera
+
+
+def _square(image: np.ndarray) -> np.ndarray:
+    h, w = image.shape[:2]
+    s = min(h, w)
+    return image[(h - s) // 2:(h - s) // 2 + s, (w - s) // 2:(w - s) // 2 + s]
+
+
+def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
+    """Builds the demo scene of ``spec`` and renders its frames (see the module docstring)."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    lights = [LightParameter(type="directional", frame="world", direction=list(d), intensity=i,
+                             color=Rgba(*rgb, 1.0)) for d, i, rgb in spec.lights]
+    scene_graph.AddRenderer(camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams(
+        lights=lights, default_clear_color=list(camera.background.rgba[:3]))))
+    parser = Parser(plant)
+    parser.package_map().AddMap(package_map())
+    (table,) = parser.AddModels(url=TABLE_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
+    bodies = []
+    for placement in spec.placements:
+        parser.SetAutoRenaming(True)
+        (instance,) = parser.AddModels(url=labels.category(placement.category).model_url)
+        bodies.append(plant.GetBodyByName("body", instance))
+    hand = add_hand(plant, np.array(spec.skin_rgba), right=spec.hand == "righthand")
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    sg_context = scene_graph.GetMyContextFromRoot(context)
+    rest = {}
+    for placement, body in zip(spec.placements, bodies):
+        rest[placement.name] = RigidTransform(RotationMatrix.MakeZRotation(placement.yaw),
+                                              [placement.x, placement.y, 0.0])
+        plant.SetFreeBodyPose(plant_context, body, rest[placement.name])
+    label_to_instance = np.zeros(plant.num_bodies() + 1, np.uint8)
+    for i, body in enumerate(bodies):
+        label_to_instance[int(body.index())] = i + 1
+    moved_body = bodies[[p.name for p in spec.placements].index(spec.moved)] if spec.moved else None
+
+    color_camera, _ = camera.MakeCameras()
+    world = scene_graph.world_frame_id() if hasattr(scene_graph, "world_frame_id") else \
+        scene_graph.model_inspector().world_frame_id()
+    keys, X_PO, X_WO1 = demo_keyframes(spec, hand)
+    intr = color_camera.core().intrinsics()
+    X_CW = spec.X_WC.inverse()
+    frames, visible = [], []
+    first = last = None
+    n = spec.num_frames
+    for i in range(n):
+        X_WP, closure, holding, released = _interpolate(keys, i / (n - 1))
+        poses = hand_body_poses(hand, X_WP, closure)
+        for name, X in poses.items():
+            plant.SetFreeBodyPose(plant_context, hand.bodies[name], X)
+        if moved_body is not None:
+            X_WO = X_WP @ X_PO if holding else (X_WO1 if released else rest[spec.moved])
+            plant.SetFreeBodyPose(plant_context, moved_body, X_WO)
+        query = scene_graph.get_query_output_port().Eval(sg_context)
+        rgb = query.RenderColorImage(color_camera, world, spec.X_WC).data[:, :, :3]
+        frames.append(_square(rgb))
+        if i in (0, n - 1):
+            label = query.RenderLabelImage(color_camera, world, spec.X_WC).data[:, :, 0]
+            label = np.where((label >= 0) & (label < len(label_to_instance)), label, 0)
+            inst = _square(label_to_instance[label])
+            first, last = (inst, last) if i == 0 else (first, inst)
+        visible.append(_in_view(poses, X_CW, intr))
+    return DemoClip(spec, np.stack(frames), first, last, visible)
+
+
+def _in_view(poses: dict[str, RigidTransform], X_CW: RigidTransform, intr) -> bool:
+    """Whether the palm or a fingertip projects inside the camera image."""
+    for name in ("palm", "middle_2", "thumb_2"):
+        p_C = X_CW @ poses[name].translation()
+        if p_C[2] <= 0:
+            continue
+        u = intr.focal_x() * p_C[0] / p_C[2] + intr.center_x()
+        v = intr.focal_y() * p_C[1] / p_C[2] + intr.center_y()
+        if 0 <= u < intr.width() and 0 <= v < intr.height():
+            return True
+    return False
+
+
+# ---------------------------------------------------------------------------------------------
+# Files
+
+
+def write_video(path: str | pathlib.Path, frames: np.ndarray, fps: float = FPS) -> None:
+    """uint8 (T, H, W, 3) RGB frames to an OpenCV mp4 (mp4v), atomically."""
+    with atomic_path(path) as tmp:
+        h, w = frames.shape[1:3]
+        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+        if not writer.isOpened():
+            raise RuntimeError(f"OpenCV cannot write {path}")
+        for f in frames:
+            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+        writer.release()
+
+
+def read_video(path: str | pathlib.Path) -> tuple[np.ndarray, float]:
+    """All frames of a video file as uint8 (T, H, W, 3) RGB, and its frame rate (fps).
+
+    InputError if the file is missing or OpenCV cannot decode a frame of it."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such video file")
+    capture = cv2.VideoCapture(str(path))
+    frames = []
+    try:
+        fps = capture.get(cv2.CAP_PROP_FPS) or FPS
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                break
+            frames.append(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB))
+    finally:
+        capture.release()
+    if not frames:
+        raise InputError(f"{path}: not a readable video (OpenCV decoded no frame); expected an "
+                         "mp4 or avi file")
+    return np.stack(frames), float(fps)
+
+
+def _png(image: np.ndarray) -> bytes:
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return data.tobytes()
+
+
+def write_demo(out: pathlib.Path, clip: DemoClip) -> None:
+    """The clip's files under ``out/clips``; its json last (it marks the clip finished)."""
+    spec = clip.spec
+    clips = out / "clips"
+    write_video(clips / f"{spec.clip_id}.mp4", clip.frames)
+    write_bytes_atomic(clips / f"{spec.clip_id}_first.png", _png(clip.first_instances))
+    write_bytes_atomic(clips / f"{spec.clip_id}_last.png", _png(clip.last_instances))
+    record = {
+        "clip_id": spec.clip_id, "seed": spec.seed, "index": spec.index,
+        "command": spec.command, "hand": spec.hand, "fps": FPS,
+        "num_frames": int(len(clip.frames)),
+        "objects": [dataclasses.asdict(p) for p in spec.placements],
+        "moved": spec.moved, "target": spec.target,
+        "hand_visible": clip.hand_visible,
+    }
+    write_text_atomic(clips / f"{spec.clip_id}.json", json.dumps(record) + "\n")
+
+
+def clip_record(out: str | pathlib.Path, clip_id: str) -> dict:
+    """The json record of a generated clip."""
+    return json.loads((pathlib.Path(out) / "clips" / f"{clip_id}.json").read_text())
+
+
+def instance_masks(out: str | pathlib.Path, clip_id: str) -> tuple[np.ndarray, np.ndarray]:
+    """The first and last frame's instance images of a clip, uint8 (S, S)."""
+    clips = pathlib.Path(out) / "clips"
+    return tuple(cv2.imread(str(clips / f"{clip_id}_{w}.png"), cv2.IMREAD_UNCHANGED)
+                 for w in ("first", "last"))
+
+
+def is_test_clip(seed: int, num_clips: int) -> np.ndarray:
+    """bool (num_clips,): the seeded 30% of clip indices that form the test split."""
+    order = np.random.default_rng([seed, 2**31 - 1]).permutation(num_clips)
+    test = np.zeros(num_clips, bool)
+    test[order[:int(round(TEST_FRACTION * num_clips))]] = True
+    return test
+
+
+def write_split_annotations(out: pathlib.Path, num_clips: int, seed: int) -> dict[str, int]:
+    """``train.txt`` and ``test.txt`` from the per-clip json files present; returns counts."""
+    test = is_test_clip(seed, num_clips)
+    splits: dict[str, list[Clip]] = {"train": [], "test": []}
+    for index in range(num_clips):
+        path = out / "clips" / f"demo_{index:05d}.json"
+        if not path.is_file():
+            continue
+        record = json.loads(path.read_text())
+        splits["test" if test[index] else "train"].append(
+            Clip(record["clip_id"], 0, record["num_frames"] - 1, record["command"]))
+    for name, clips in splits.items():
+        write_annotations(out / f"{name}.txt", clips)
+    return {name: len(clips) for name, clips in splits.items()}
+
+
+def parse_shard(text: str | None) -> tuple[int, int]:
+    """``i/n`` (0 <= i < n) -> (i, n); None -> (0, 1)."""
+    if text is None:
+        return 0, 1
+    try:
+        i, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise InputError(f"--shard {text!r}: expected i/n, e.g. 0/4") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise InputError(f"--shard {text!r}: expected 0 <= i < n")
+    return i, n
+
+
+@dataclasses.dataclass
+class GenerationSummary:
+    rendered: int
+    skipped: int
+    wall_s: float
+    splits: dict[str, int]
+
+    @property
+    def clips_per_s(self) -> float:
+        return self.rendered / self.wall_s if self.wall_s > 0 else 0.0
+
+
+def generate_demos(out: str | pathlib.Path, num_clips: int, seed: int,
+                   shard: tuple[int, int] = (0, 1), progress: bool = True) -> GenerationSummary:
+    """Renders clips ``index = shard_i, shard_i + n, ...`` below ``num_clips`` into ``out``,
+    skipping finished ones, then rebuilds train.txt/test.txt from all clips present. Clip
+    ``index`` depends only on (seed, index), so shards together equal one run."""
+    if num_clips < 1:
+        raise InputError(f"--clips {num_clips}: expected at least 1")
+    out = pathlib.Path(out)
+    camera = demo_camera()
+    indices = range(shard[0], num_clips, shard[1])
+    todo = [i for i in indices if not (out / "clips" / f"demo_{i:05d}.json").is_file()]
+    start = time.perf_counter()
+    for index in tqdm(todo, desc="demos", unit="clip", disable=not progress):
+        write_demo(out, render_demo(sample_demo(seed, index, camera), camera))
+    wall = time.perf_counter() - start
+    splits = write_split_annotations(out, num_clips, seed)
+    return GenerationSummary(len(todo), len(indices) - len(todo), wall, splits)
+
+
+def synth_clips_per_s(num_clips: int = 6) -> float:
+    """Benchmark: demo clips rendered and written per second (one process), in a temp dir."""
+    import tempfile
+
+    camera = demo_camera()
+    render_demo(sample_demo(0, 0, camera), camera)  # warm-up: renderer start-up
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        for index in range(num_clips):
+            write_demo(pathlib.Path(tmp), render_demo(sample_demo(1, index, camera), camera))
+        return num_clips / (time.perf_counter() - start)
