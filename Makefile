@@ -10,7 +10,8 @@ SCENARIO ?= scenarios/stack_blocks.yaml
 install: $(INSTALLED)
 
 $(INSTALLED): pyproject.toml
-	command -v java >/dev/null || (apt-get update -q && apt-get install -y -q default-jre-headless)
+	command -v java >/dev/null && command -v dot >/dev/null || \
+	  (apt-get update -q && apt-get install -y -q default-jre-headless graphviz)
 	test -x $(PYTHON) || python3.11 -m venv $(VENV) || python3 -m venv $(VENV)
 	$(PYTHON) -m pip install -q --upgrade pip
 	$(PYTHON) -m pip install -q torch==2.13.0

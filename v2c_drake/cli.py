@@ -40,7 +40,8 @@ def _simulate(args: argparse.Namespace) -> None:
 
 
 def _diagram(args: argparse.Namespace) -> None:
-    import pydot
+    import shutil
+    import subprocess
 
     from v2c_drake.io import atomic_path, write_text_atomic
     from v2c_drake.scenario import load_scenario
@@ -54,8 +55,11 @@ def _diagram(args: argparse.Namespace) -> None:
     if out.suffix == ".dot":
         write_text_atomic(out, dot)
     else:
+        if shutil.which("dot") is None:
+            raise InputError(f"--out {args.out}: .svg needs Graphviz's `dot` (apt-get install "
+                             f"graphviz); .dot needs nothing")
         with atomic_path(out) as tmp:
-            pydot.graph_from_dot_data(dot)[0].write_svg(str(tmp))
+            subprocess.run(["dot", "-Tsvg", "-o", str(tmp)], input=dot, text=True, check=True)
     print(f"Wrote the system diagram of {args.scenario} to {out}")
 
 
@@ -112,6 +116,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 def _add_capability_commands(data, train, evaluate, commands) -> None:
     """The subcommands of the data, train and eval groups, and the capabilities' own commands."""
+    from v2c_drake.evaluation.grasp_commands import add_commands as add_grasp_commands; add_grasp_commands(data, train, evaluate, commands)  # noqa: E702
 
 
 def main(argv: list[str] | None = None) -> int:

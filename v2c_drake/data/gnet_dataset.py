@@ -149,17 +149,35 @@ def dataset_indices(root: str | pathlib.Path, split: str = "all") -> list[int]:
 class GNetDataset(torch.utils.data.Dataset):
     """Training examples for ``GNet.loss``: item i is a dict with "image" (C, h, w), "seg_target"
     (h, w), "crops" (n, 3, S, S) and "crop_labels" (n,), for the n visible objects (see
-    ``Example.visible_objects``); batch them with ``collate``."""
+    ``Example.visible_objects``); batch them with ``collate``.
 
-    def __init__(self, root: str | pathlib.Path, config: GNetConfig, split: str = "train"):
+    ``cache=True`` keeps every item in memory after its first read, compactly (image float16,
+    target and crops uint8: about 0.5 MB an image), so later epochs skip PNG decoding.
+    """
+
+    def __init__(self, root: str | pathlib.Path, config: GNetConfig, split: str = "train",
+                 cache: bool = False):
         self.root = pathlib.Path(root)
         self.config = config
         self.indices = dataset_indices(self.root, split)
+        self._cache: dict[int, dict] | None = {} if cache else None
 
     def __len__(self) -> int:
         return len(self.indices)
 
     def __getitem__(self, i: int) -> dict:
+        if self._cache is None:
+            return self._load(i)
+        if i not in self._cache:
+            item = self._load(i)
+            self._cache[i] = {"image": item["image"].half(), "seg_target": item["seg_target"].to(torch.uint8),
+                              "crops": item["crops"].mul(255).round().to(torch.uint8),
+                              "crop_labels": item["crop_labels"]}
+        item = self._cache[i]
+        return {"image": item["image"].float(), "seg_target": item["seg_target"].long(),
+                "crops": item["crops"].float().div_(255), "crop_labels": item["crop_labels"]}
+
+    def _load(self, i: int) -> dict:
         ex = Example(self.root, self.indices[i])
         c = self.config
         size = c.classifier.input_size

@@ -153,7 +153,7 @@ def sample_demo(seed: int, index: int, camera: CameraConfig) -> DemoSpec:
     lights = []
     for _ in range(int(rng.integers(1, 3))):
         d = np.array([rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), -1.0])
-        lights.append((tuple(d / np.linalg.norm(d)), float(rng.uniform(0.6, 1.1)),
+        lights.append((tuple(d / np.linalg.norm(d)), float(rng.uniform(0.8, 1.3)),
                        tuple(np.clip(1.0 - rng.uniform(0, 0.15, 3), 0, 1))))
     target_kind = labels.category(next(p for p in placements if p.name == target).category).kind \
         if target else None

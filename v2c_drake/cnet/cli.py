@@ -1,0 +1,123 @@
+"""The captioning capability's subcommands: `v2c data demos`, `v2c train encoder|cnet`,
+`v2c eval caption` and `v2c caption VIDEO`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+DEFAULT_ENCODER = "models/weights/frame_encoder.pt"
+
+
+def _demos(args: argparse.Namespace) -> None:
+    from v2c_drake.synth.demos import generate_demos, parse_shard
+
+    shard = parse_shard(args.shard)
+    summary = generate_demos(args.out, args.clips, args.seed, shard)
+    print(f"Rendered {summary.rendered} clips ({summary.skipped} already done) in "
+          f"{summary.wall_s:.1f} s ({summary.clips_per_s:.2f} clips/s); "
+          f"{args.out}: train {summary.splits['train']}, test {summary.splits['test']} clips")
+
+
+def _train_encoder(args: argparse.Namespace) -> None:
+    from v2c_drake.cnet.train import train_encoder
+
+    result = train_encoder(args.data, args.out, epochs=args.epochs, seed=args.seed,
+                           masker=args.masker)
+    print(f"Frame encoder: {result['samples']} samples, {result['epochs']} epochs, final loss "
+          f"{result['loss']:.4f}, {result['wall_s']:.0f} s; masks: {result['masker']}; "
+          f"wrote {args.out}")
+
+
+def _train_cnet(args: argparse.Namespace) -> None:
+    from v2c_drake.cnet.train import DEFAULT_WEIGHTS, train_caption_model
+
+    out = args.out or DEFAULT_WEIGHTS[args.model]
+    result = train_caption_model(args.data, args.model, out, epochs=args.epochs, seed=args.seed,
+                                 encoder_weights=args.encoder, masker=args.masker)
+    print(f"{args.model}: {result['clips']} training clips, {result['epochs']} epochs, final loss "
+          f"{result['loss']:.4f}, {result['wall_s']:.0f} s; masks: {result['masker']}; wrote {out}")
+
+
+def _eval_caption(args: argparse.Namespace) -> None:
+    from v2c_drake.evaluation.caption_eval import evaluate_captions, format_table
+
+    results = evaluate_captions(args.data, split=args.split, cnet_weights=args.cnet_weights,
+                                v2c_weights=args.v2c_weights, encoder_weights=args.encoder,
+                                masker=args.masker)
+    print(format_table(results))
+    if args.json:
+        from v2c_drake.io import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(results, indent=2) + "\n")
+        print(f"Wrote {args.json}")
+
+
+def _caption(args: argparse.Namespace) -> None:
+    from v2c_drake.cnet.train import caption_video
+
+    print(caption_video(args.video, weights=args.weights, encoder_weights=args.encoder))
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+_MASKER_HELP = ("colour masks for the VDM: gnet (GNet-RGB, models/weights/gnet_rgb.pt), "
+                "ground_truth (the clip's rendered instance masks) or auto (gnet if its weights "
+                "exist; default)")
+
+
+def add_commands(data, train, evaluate, commands) -> None:
+    """Adds `data demos`, `train encoder`, `train cnet`, `eval caption` and `caption`."""
+    demos = data.add_parser("demos", help="render synthetic human demonstration clips")
+    demos.add_argument("--out", required=True, help="data set folder")
+    demos.add_argument("--clips", type=_positive, required=True, help="number of clips N")
+    demos.add_argument("--seed", type=int, default=0, help="data set seed (default 0)")
+    demos.add_argument("--shard", help="i/n: render only clips with index %% n == i")
+    demos.set_defaults(func=_demos)
+
+    encoder = train.add_parser("encoder", help="pre-train the frame encoder on demo frames")
+    encoder.add_argument("--data", required=True, help="data set folder (v2c data demos)")
+    encoder.add_argument("--out", default=DEFAULT_ENCODER, help="weights file")
+    encoder.add_argument("--epochs", type=_positive, default=4)
+    encoder.add_argument("--seed", type=int, default=0)
+    encoder.add_argument("--masker", choices=("auto", "gnet", "ground_truth"), default="auto",
+                         help=_MASKER_HELP)
+    encoder.set_defaults(func=_train_encoder)
+
+    cnet = train.add_parser("cnet", help="train CNet or the V2C baseline on demo clips")
+    cnet.add_argument("--data", required=True, help="data set folder (v2c data demos)")
+    cnet.add_argument("--model", choices=("cnet", "v2c"), default="cnet")
+    cnet.add_argument("--out", help="weights file (default models/weights/<model>.pt)")
+    cnet.add_argument("--epochs", type=_positive, default=60)
+    cnet.add_argument("--seed", type=int, default=0)
+    cnet.add_argument("--encoder", default=DEFAULT_ENCODER,
+                      help="frame encoder weights (trained first if missing)")
+    cnet.add_argument("--masker", choices=("auto", "gnet", "ground_truth"), default="auto",
+                      help=_MASKER_HELP)
+    cnet.set_defaults(func=_train_cnet)
+
+    caption_eval = evaluate.add_parser("caption", help="CNet and V2C side by side (Table II)")
+    caption_eval.add_argument("--data", required=True, help="data set folder (v2c data demos)")
+    caption_eval.add_argument("--split", choices=("test", "all"), default="test")
+    caption_eval.add_argument("--json", help="write {'cnet': {...}, 'v2c': {...}} here")
+    caption_eval.add_argument("--cnet-weights", default="models/weights/cnet.pt")
+    caption_eval.add_argument("--v2c-weights", default="models/weights/v2c.pt")
+    caption_eval.add_argument("--encoder", default=DEFAULT_ENCODER)
+    caption_eval.add_argument("--masker", choices=("auto", "gnet", "ground_truth"),
+                              default="auto", help=_MASKER_HELP)
+    caption_eval.set_defaults(func=_eval_caption)
+
+    caption = commands.add_parser("caption", help="caption a demonstration video file")
+    caption.add_argument("video", help="mp4 or avi file")
+    caption.add_argument("--weights", default="models/weights/cnet.pt",
+                         help="CNet or V2C weights (default models/weights/cnet.pt)")
+    caption.add_argument("--encoder", default=DEFAULT_ENCODER)
+    caption.set_defaults(func=_caption)

@@ -1,0 +1,37 @@
+"""`v2c eval grasp`: the paper's grasp trials (see v2c_drake.evaluation.grasp_trials)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _eval_grasp(args: argparse.Namespace) -> None:
+    from v2c_drake.evaluation.grasp_trials import (format_table, grasp_detector_for,
+                                                   run_grasp_trials)
+
+    detector = grasp_detector_for(args.perception, args.input, args.weights)
+    summary, results = run_grasp_trials(args.trials, args.seed, detector, args.json,
+                                        html_dir=args.html)
+    print(format_table(summary))
+    for r in results:
+        if not r.success:
+            print(f"  failed: {r.category} seed {r.seed}: {r.reason}"
+                  f"{' (' + r.message + ')' if r.message else ''}, lowest rise {r.rise_m:.3f} m")
+    print(f"Wrote {args.json}" + (f"; replays in {args.html}/" if args.html else ""))
+
+
+def add_commands(data, train, evaluate, commands) -> None:
+    """Adds `v2c eval grasp`."""
+    grasp = evaluate.add_parser("grasp", help="grasp trials: pick up each graspable category "
+                                              "and hold it (the paper's protocol)")
+    grasp.add_argument("--trials", type=int, default=120, help="number of trials, spread evenly "
+                       "over the 12 graspable categories (default 120)")
+    grasp.add_argument("--seed", type=int, default=0, help="trial i uses seed SEED + i")
+    grasp.add_argument("--perception", default="oracle", choices=("oracle", "gnet"),
+                       help="ground-truth grasps or the learned GNet (default oracle)")
+    grasp.add_argument("--input", default="rgbd", choices=("rgbd", "rgb"),
+                       help="GNet's input images (default rgbd)")
+    grasp.add_argument("--weights", help="GNet weights (default models/weights/gnet_<input>.pt)")
+    grasp.add_argument("--json", required=True, help="write the results here")
+    grasp.add_argument("--html", help="write each trial's Meshcat replay into this folder")
+    grasp.set_defaults(func=_eval_grasp)

@@ -1,0 +1,233 @@
+"""The paper's grasp trials (`v2c eval grasp`): pick each graspable category up and hold it.
+
+Trial i (i = 0 .. N-1) picks category ``GRASPABLE[i % 12]`` (7 blocks, 5 fruits), so N/12 trials
+fall to each; its seed is S + i, which draws the scene: the object at a random reachable position
+and yaw, and ``distractors`` other objects around it, each footprint at least ``min_gap`` from
+the object's (room for the fingers). The robot camera's grasps (ground truth or GNet) and depth
+feed the PickPlacePlanner, which plans a PickUp: pre-grasp, grasp, close, lift.
+
+Success (the paper's criterion): the object is grasped, raised by at least ``raise_m`` and held
+there for more than ``hold_s`` seconds of simulated time. A failure's reason is one of
+``ik_failed`` (no plan: a keyframe without an IK solution, or the object not seen),
+``collision`` (the object was not raised and the arm knocked another object), ``missed`` (the
+object was not raised) and ``slipped`` (raised, then lost during the hold).
+
+Results are appended to ``<json>.trials.jsonl`` as each trial ends, so an interrupted run
+started again with the same arguments resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+
+from systems.pick_place import make_pick_place_diagram
+from systems.pick_place_planner import FAILED
+from v2c_drake import labels
+from v2c_drake.errors import InputError
+from v2c_drake.io import write_text_atomic
+from v2c_drake.planning.plan import PickUp
+from v2c_drake.scenario import (DEFAULT_SCENARIO, GNet, GraspDetector, ObjectConfig, OracleGrasps,
+                                Scenario, footprint_fits_table, load_scenario)
+
+REASONS = ("ik_failed", "missed", "slipped", "collision")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialConfig:
+    """The scene and the success criterion. Lengths in metres (world frame), times in seconds."""
+
+    object_x: tuple[float, float] = (0.38, 0.66)
+    object_y: tuple[float, float] = (-0.25, 0.25)
+    distractor_x: tuple[float, float] = (0.30, 0.75)
+    distractor_y: tuple[float, float] = (-0.35, 0.35)
+    distractors: int = 2
+    min_gap: float = 0.05  # between the object's footprint and each distractor's
+    raise_m: float = 0.10
+    hold_s: float = 3.0
+    hold_margin_s: float = 0.2  # the hold is checked for hold_s plus this
+    check_dt: float = 0.1  # the object's height is checked this often during the hold
+    knocked_m: float = 0.02  # a distractor moved this far was hit
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialResult:
+    """One trial: its category and seed, success, the failure reason ("" on success), the
+    object's lowest rise above its start during the hold (m) and the planner's message."""
+
+    category: str
+    seed: int
+    success: bool
+    reason: str
+    rise_m: float
+    message: str = ""
+
+
+def trial_scenario(category: str, seed: int, config: TrialConfig = TrialConfig(),
+                   base: Scenario | None = None) -> Scenario:
+    """The scene of one trial: ``base`` (default: stack_blocks.yaml, for its station and cameras)
+    with the object ``category`` and distractors drawn with ``seed`` at fixed poses."""
+    base = base or load_scenario(DEFAULT_SCENARIO)
+    rng = np.random.default_rng(seed)
+    radius = labels.category(category).footprint_radius
+    objects = [ObjectConfig(category=category, xy=[float(rng.uniform(*config.object_x)),
+                                                   float(rng.uniform(*config.object_y))],
+                            yaw_deg=float(rng.uniform(-180, 180)))]
+    placed = [(objects[0].xy, radius)]
+    others = [name for name in labels.CATEGORY_NAMES if name != category]
+    while len(objects) < 1 + config.distractors:
+        name = others[rng.integers(len(others))]
+        r = labels.category(name).footprint_radius
+        xy = [float(rng.uniform(*config.distractor_x)), float(rng.uniform(*config.distractor_y))]
+        gaps = [math.dist(xy, p) - r - pr for p, pr in placed]
+        if (footprint_fits_table(xy[0], xy[1], r) and gaps[0] >= config.min_gap
+                and min(gaps) >= 0.02 and name not in [o.category for o in objects]):
+            objects.append(ObjectConfig(category=name, xy=xy, yaw_deg=float(rng.uniform(-180, 180))))
+            placed.append((xy, r))
+    return dataclasses.replace(base, random_seed=seed, objects=objects, demonstrations=[])
+
+
+def run_trial(category: str, seed: int, grasp_detector: GraspDetector,
+              config: TrialConfig = TrialConfig(), html: str | None = None,
+              meshcat: Meshcat | None = None, base: Scenario | None = None) -> TrialResult:
+    """Runs one grasp trial; with ``html`` (and a ``meshcat`` to record in) writes its replay."""
+    scenario = trial_scenario(category, seed, config, base)
+    diagram = make_pick_place_diagram(scenario, PickUp(category), meshcat=meshcat,
+                                      grasp_detector=grasp_detector)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant = diagram.GetSubsystemByName("station").GetSubsystemByName("plant")
+    plant_context = plant.GetMyContextFromRoot(context)
+    names = [o.category for o in scenario.objects]  # instance names: each category appears once
+    bodies = {n: plant.GetBodyByName("body", plant.GetModelInstanceByName(n)) for n in names}
+
+    def positions() -> dict[str, np.ndarray]:
+        return {n: plant.EvalBodyPoseInWorld(plant_context, b).translation().copy()
+                for n, b in bodies.items()}
+
+    start = positions()
+    simulator.Initialize()
+    if meshcat is not None:
+        meshcat.StartRecording(set_visualizations_while_recording=False)
+    status = diagram.GetOutputPort("planner_status").Eval(context)
+    try:
+        if status.mode == FAILED:
+            return TrialResult(category, seed, False, "ik_failed", 0.0, status.reason)
+        lifted_at = status.start_time + status.plan.duration
+        simulator.AdvanceTo(lifted_at)
+        rises = []
+        t = lifted_at
+        while t < lifted_at + config.hold_s + config.hold_margin_s - 1e-9:
+            rises.append(positions()[category][2] - start[category][2])
+            t = min(t + config.check_dt, lifted_at + config.hold_s + config.hold_margin_s)
+            simulator.AdvanceTo(t)
+        end = positions()
+        rises.append(end[category][2] - start[category][2])
+        lowest = float(min(rises))
+        if lowest >= config.raise_m:
+            return TrialResult(category, seed, True, "", lowest)
+        if rises[0] >= config.raise_m:
+            return TrialResult(category, seed, False, "slipped", lowest)
+        knocked = [n for n in names[1:]
+                   if np.linalg.norm(end[n] - start[n]) > config.knocked_m]
+        if knocked:
+            return TrialResult(category, seed, False, "collision", lowest,
+                               f"moved {', '.join(knocked)}")
+        return TrialResult(category, seed, False, "missed", lowest)
+    finally:
+        if meshcat is not None and html is not None:
+            meshcat.StopRecording()
+            meshcat.PublishRecording()
+            write_text_atomic(html, meshcat.StaticHtml())
+            meshcat.DeleteRecording()
+            meshcat.Delete()
+
+
+def grasp_detector_for(perception: str, input_kind: str, weights: str | None = None) -> GraspDetector:
+    """The grasp detector config of ``--perception`` / ``--input``; InputError when unusable."""
+    if perception == "oracle":
+        return OracleGrasps()
+    if perception != "gnet":
+        raise InputError(f"--perception {perception!r}; allowed: oracle, gnet")
+    if input_kind not in ("rgbd", "rgb"):
+        raise InputError(f"--input {input_kind!r}; allowed: rgbd, rgb")
+    weights = weights or f"models/weights/gnet_{input_kind}.pt"
+    if not pathlib.Path(weights).is_file():
+        raise InputError(f"--perception gnet: no weights at {weights} (train them with "
+                         f"`v2c train gnet`, or give --weights)")
+    return GNet(weights=weights, input=input_kind)
+
+
+def summarise(results: list[TrialResult]) -> dict:
+    """The JSON report: trials, successes, success_rate, per_category, failures."""
+    per_category = {name: {"trials": 0, "successes": 0} for name in labels.GRASPABLE}
+    for r in results:
+        per_category[r.category]["trials"] += 1
+        per_category[r.category]["successes"] += int(r.success)
+    successes = sum(r.success for r in results)
+    return {
+        "trials": len(results),
+        "successes": successes,
+        "success_rate": successes / len(results) if results else 0.0,
+        "per_category": {n: c for n, c in per_category.items() if c["trials"]},
+        "failures": [{"category": r.category, "seed": r.seed, "reason": r.reason}
+                     for r in results if not r.success],
+    }
+
+
+def format_table(summary: dict) -> str:
+    """The per-category table printed by `v2c eval grasp`."""
+    lines = [f"{'category':<14} {'trials':>6} {'successes':>9} {'rate':>6}"]
+    for name, c in summary["per_category"].items():
+        lines.append(f"{name:<14} {c['trials']:>6} {c['successes']:>9} "
+                     f"{c['successes'] / c['trials']:>6.0%}")
+    lines.append(f"{'total':<14} {summary['trials']:>6} {summary['successes']:>9} "
+                 f"{summary['success_rate']:>6.1%}")
+    return "\n".join(lines)
+
+
+def run_grasp_trials(trials: int, seed: int, grasp_detector: GraspDetector, json_path: str,
+                     html_dir: str | None = None, config: TrialConfig = TrialConfig(),
+                     progress: bool = True) -> tuple[dict, list[TrialResult]]:
+    """Runs the trials (resuming from ``<json_path>.trials.jsonl``), writes the JSON report
+    atomically and returns it with the trials' results."""
+    from tqdm import tqdm
+
+    if trials < 1:
+        raise InputError(f"--trials must be >= 1, got {trials}")
+    log = pathlib.Path(f"{json_path}.trials.jsonl")
+    key = type(grasp_detector).__name__ + (f":{grasp_detector.input}:{grasp_detector.weights}"
+                                           if isinstance(grasp_detector, GNet) else "")
+    done: dict[tuple[str, int], TrialResult] = {}
+    if log.is_file():
+        for line in log.read_text().splitlines():
+            record = json.loads(line)
+            if record.pop("detector") == key:
+                result = TrialResult(**record)
+                done[(result.category, result.seed)] = result
+    log.parent.mkdir(parents=True, exist_ok=True)
+    base = load_scenario(DEFAULT_SCENARIO)
+    meshcat = Meshcat() if html_dir else None
+    results = []
+    plan = [(labels.GRASPABLE[i % len(labels.GRASPABLE)], seed + i) for i in range(trials)]
+    with log.open("a") as out:
+        for i, (category, trial_seed) in enumerate(tqdm(plan, desc="grasp trials", unit="trial",
+                                                        disable=not progress)):
+            result = done.get((category, trial_seed))
+            if result is None:
+                html = (str(pathlib.Path(html_dir) / f"trial_{i:03d}_{category}_seed{trial_seed}.html")
+                        if html_dir else None)
+                result = run_trial(category, trial_seed, grasp_detector, config, html, meshcat, base)
+                out.write(json.dumps({"detector": key, **dataclasses.asdict(result)}) + "\n")
+                out.flush()
+            results.append(result)
+    summary = summarise(results)
+    write_text_atomic(json_path, json.dumps(summary, indent=2) + "\n")
+    log.unlink()
+    return summary, results
