@@ -28,7 +28,8 @@ def _simulate(args: argparse.Namespace) -> None:
         meshcat = Meshcat()
         print(f"Meshcat is live at {meshcat.web_url()}")
     html = args.html or str(pathlib.Path("out") / f"{pathlib.Path(args.scenario).stem}_replay.html")
-    result = simulate(scenario, duration=args.duration, html=html, meshcat=meshcat, video=args.video)
+    result = simulate(scenario, duration=args.duration, html=html, meshcat=meshcat, video=args.video,
+                      realtime=args.meshcat)
     print(f"Simulated {args.scenario} for {result.simulated_s:.1f} s in {result.wall_s:.1f} s "
           f"(real-time factor {result.real_time_factor:.2f}).")
     print(f"  the arm held its home pose: tool0 drifted {result.tool0_drift * 1000:.2f} mm")
@@ -117,6 +118,7 @@ def make_parser() -> argparse.ArgumentParser:
 def _add_capability_commands(data, train, evaluate, commands) -> None:
     """The subcommands of the data, train and eval groups, and the capabilities' own commands."""
     from v2c_drake.evaluation.grasp_commands import add_commands as add_grasp_commands; add_grasp_commands(data, train, evaluate, commands)  # noqa: E702
+    from v2c_drake.cnet.cli import add_commands as add_caption_commands; add_caption_commands(data, train, evaluate, commands)  # noqa: E702
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -78,17 +78,20 @@ def object_positions(diagram: Diagram, context, scenario: Scenario) -> dict[str,
 
 
 def simulate(scenario: Scenario, duration: float | None = None, html: str | None = None,
-             meshcat: Meshcat | None = None, video: str | None = None) -> SimulationResult:
+             meshcat: Meshcat | None = None, video: str | None = None,
+             realtime: bool = False) -> SimulationResult:
     """Simulates the station holding still for ``duration`` seconds (default: the scenario's).
 
     With ``html`` it records the run in Meshcat and writes a self-contained replay page there;
-    with ``video`` it writes the robot camera's colour frames as an mp4.
+    with ``video`` it writes the robot camera's colour frames as an mp4; ``realtime`` paces the
+    simulation at wall-clock speed (for watching live Meshcat).
     """
     duration = scenario.simulation_duration if duration is None else duration
     if meshcat is None and html is not None:
         meshcat = Meshcat()
     diagram = build_holding_diagram(scenario, meshcat)
     simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0 if realtime else 0.0)
     context = simulator.get_mutable_context()
     start_positions = object_positions(diagram, context, scenario)
     p_start_tool0 = tool0_position(diagram, context)

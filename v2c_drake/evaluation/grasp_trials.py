@@ -115,8 +115,9 @@ def run_trial(category: str, seed: int, grasp_detector: GraspDetector,
     simulator.Initialize()
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
-    status = diagram.GetOutputPort("planner_status").Eval(context)
     try:
+        simulator.AdvanceTo(0.01)  # the planner plans in its first update, at t = 0
+        status = diagram.GetOutputPort("planner_status").Eval(context)
         if status.mode == FAILED:
             return TrialResult(category, seed, False, "ik_failed", 0.0, status.reason)
         lifted_at = status.start_time + status.plan.duration

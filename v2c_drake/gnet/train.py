@@ -18,7 +18,6 @@ quick foreground IoU on up to ``val_images`` test-split images at the network's 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import pathlib
 import time
@@ -27,7 +26,7 @@ from dataclasses import asdict, dataclass
 import torch
 from tqdm import tqdm
 
-from v2c_drake.data.gnet_dataset import GNetDataset, collate, dataset_indices
+from v2c_drake.data.gnet_dataset import GNetDataset, collate
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig

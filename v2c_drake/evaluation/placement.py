@@ -1,0 +1,66 @@
+"""Whether a pick-and-place achieved what was demonstrated, judged from the final simulated poses.
+
+Object frames are at the centre of the object's footprint on the surface it rests on (see
+models/objects/generate.py), so an object resting on a support has its origin at the support's
+top. Poses are RigidTransforms in the world frame; lengths in metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from v2c_drake import labels
+
+HEIGHT_TOLERANCE = 0.015  # how far the object's base may be from the support surface (m)
+MAX_TILT = math.radians(20)  # a support knocked over further than this no longer counts
+# Inner dimensions of the supports, from the models (generate.py): plate rim and cup wall.
+PLATE_BASE_TOP = 0.008
+PLATE_RIM_INSET = 0.009
+CUP_FLOOR_TOP = 0.010
+CUP_WALL_INSET = 0.006
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    success: bool
+    reason: str
+
+
+def _tilt(X_W: RigidTransform) -> float:
+    return math.acos(float(np.clip(X_W.rotation().matrix()[2, 2], -1.0, 1.0)))
+
+
+def judge_placement(obj: str, X_WO: RigidTransform, target: str, X_WT: RigidTransform) -> Verdict:
+    """Does object ``obj`` (category name) at X_WO rest on/in ``target`` (category) at X_WT?
+
+    On a block: the object's base within HEIGHT_TOLERANCE of the block's top and its centre over
+    the block's footprint. On a plate: its base on the plate's base, inside the rim. Into a cup:
+    its centre inside the cup's wall and below the rim.
+    """
+    target_category = labels.category(target)
+    if _tilt(X_WT) > MAX_TILT:
+        return Verdict(False, f"the {target} was knocked over")
+    p_TO = X_WT.inverse() @ X_WO.translation()  # the object's origin in the target's frame
+    horizontal = float(np.hypot(p_TO[0], p_TO[1]))
+    height = float(p_TO[2])
+    if target_category.kind == "block":
+        top, reach = target_category.height, target_category.footprint_radius
+    elif target_category.kind == "plate":
+        top, reach = PLATE_BASE_TOP, target_category.footprint_radius - PLATE_RIM_INSET
+    elif target_category.kind == "cup":
+        inner = target_category.footprint_radius - CUP_WALL_INSET
+        if horizontal > inner or height > target_category.height:
+            return Verdict(False, f"the {obj} is not inside the {target} "
+                                  f"({horizontal * 100:.1f} cm off centre, {height * 100:.1f} cm up)")
+        return Verdict(True, f"the {obj} is in the {target}")
+    else:
+        raise ValueError(f"{target} is not a support (block, plate or cup)")
+    if horizontal > reach:
+        return Verdict(False, f"the {obj} is {horizontal * 100:.1f} cm from the {target}'s centre")
+    if abs(height - top) > HEIGHT_TOLERANCE:
+        return Verdict(False, f"the {obj} is {(height - top) * 100:+.1f} cm from the {target}'s top")
+    return Verdict(True, f"the {obj} rests on the {target}")
