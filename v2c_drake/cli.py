@@ -119,6 +119,7 @@ def _add_capability_commands(data, train, evaluate, commands) -> None:
     """The subcommands of the data, train and eval groups, and the capabilities' own commands."""
     from v2c_drake.evaluation.grasp_commands import add_commands as add_grasp_commands; add_grasp_commands(data, train, evaluate, commands)  # noqa: E702
     from v2c_drake.cnet.cli import add_commands as add_caption_commands; add_caption_commands(data, train, evaluate, commands)  # noqa: E702
+    from v2c_drake.gnet.cli import add_commands as add_gnet_commands; add_gnet_commands(data, train, evaluate, commands)  # noqa: E702
 
 
 def main(argv: list[str] | None = None) -> int:

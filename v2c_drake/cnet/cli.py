@@ -96,7 +96,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     cnet.add_argument("--data", required=True, help="data set folder (v2c data demos)")
     cnet.add_argument("--model", choices=("cnet", "v2c"), default="cnet")
     cnet.add_argument("--out", help="weights file (default models/weights/<model>.pt)")
-    cnet.add_argument("--epochs", type=_positive, default=60)
+    cnet.add_argument("--epochs", type=_positive, default=20)
     cnet.add_argument("--seed", type=int, default=0)
     cnet.add_argument("--encoder", default=DEFAULT_ENCODER,
                       help="frame encoder weights (trained first if missing)")

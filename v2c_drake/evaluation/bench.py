@@ -23,8 +23,52 @@ def sim_rtf(duration: float = 5.0) -> float:
     return simulate(scenario, duration=duration).real_time_factor
 
 
+def _planning(name: str) -> collections.abc.Callable[[], float]:
+    """Metric ``name`` of v2c_drake.evaluation.planning_bench, imported when it runs."""
+    def run() -> float:
+        from v2c_drake.evaluation import planning_bench
+
+        return getattr(planning_bench, name)()
+    return run
+
+
+def gnet_ms() -> float:
+    """Milliseconds for GNet-RGBD (shipped weights) on one 360x480 RGBD frame, median."""
+    from v2c_drake.evaluation.gnet_eval import gnet_frame_ms
+
+    return gnet_frame_ms()
+
+
+def synth_images_per_s() -> float:
+    """Synthetic GNet images rendered and written per second, one process."""
+    from v2c_drake.synth.gnet_scenes import synth_images_per_s as measure
+
+    return measure()
+
+
+def synth_clips_per_s() -> float:
+    """Synthetic demonstration clips rendered and written per second, one process."""
+    from v2c_drake.synth.demos import synth_clips_per_s as measure
+
+    return measure()
+
+
+def cnet_clip_ms() -> float:
+    """Milliseconds to caption one demo clip with the shipped CNet, features and VDM included."""
+    from v2c_drake.cnet.train import cnet_clip_ms as measure
+
+    return measure()
+
+
 METRICS: dict[str, collections.abc.Callable[[], float]] = {
     "sim_rtf": sim_rtf,
+    "gnet_ms": gnet_ms,
+    "synth_images_per_s": synth_images_per_s,
+    "synth_clips_per_s": synth_clips_per_s,
+    "cnet_clip_ms": cnet_clip_ms,
+    "ik_ms_median": _planning("ik_ms_median"),
+    "plan_ms": _planning("plan_ms"),
+    "pick_rtf": _planning("pick_rtf"),
 }
 
 

@@ -33,11 +33,8 @@ from v2c_drake import labels
 from v2c_drake.errors import InputError
 from v2c_drake.io import write_text_atomic
 from v2c_drake.planning.plan import PickUp
-from v2c_drake.scenario import (DEFAULT_SCENARIO, GNet, GraspDetector, ObjectConfig, OracleGrasps,
-                                Scenario, footprint_fits_table, load_scenario)
-
-REASONS = ("ik_failed", "missed", "slipped", "collision")
-
+from v2c_drake.scenario import (DEFAULT_SCENARIO, REPO_ROOT, GNet, GraspDetector, ObjectConfig,
+                                OracleGrasps, Scenario, footprint_fits_table, load_scenario)
 
 @dataclasses.dataclass(frozen=True)
 class TrialConfig:
@@ -49,6 +46,7 @@ class TrialConfig:
     distractor_y: tuple[float, float] = (-0.35, 0.35)
     distractors: int = 2
     min_gap: float = 0.05  # between the object's footprint and each distractor's
+    distractor_gap: float = 0.02  # between distractors' footprints
     raise_m: float = 0.10
     hold_s: float = 3.0
     hold_margin_s: float = 0.2  # the hold is checked for hold_s plus this
@@ -81,15 +79,20 @@ def trial_scenario(category: str, seed: int, config: TrialConfig = TrialConfig()
                             yaw_deg=float(rng.uniform(-180, 180)))]
     placed = [(objects[0].xy, radius)]
     others = [name for name in labels.CATEGORY_NAMES if name != category]
-    while len(objects) < 1 + config.distractors:
+    for _ in range(1000):
+        if len(objects) == 1 + config.distractors:
+            break
         name = others[rng.integers(len(others))]
         r = labels.category(name).footprint_radius
         xy = [float(rng.uniform(*config.distractor_x)), float(rng.uniform(*config.distractor_y))]
         gaps = [math.dist(xy, p) - r - pr for p, pr in placed]
         if (footprint_fits_table(xy[0], xy[1], r) and gaps[0] >= config.min_gap
-                and min(gaps) >= 0.02 and name not in [o.category for o in objects]):
+                and min(gaps) >= config.distractor_gap and name not in [o.category for o in objects]):
             objects.append(ObjectConfig(category=name, xy=xy, yaw_deg=float(rng.uniform(-180, 180))))
             placed.append((xy, r))
+    if len(objects) < 1 + config.distractors:
+        raise InputError(f"trial seed {seed}: found no room for {config.distractors} distractors "
+                         f"around {category}; use fewer")
     return dataclasses.replace(base, random_seed=seed, objects=objects, demonstrations=[])
 
 
@@ -159,7 +162,7 @@ def grasp_detector_for(perception: str, input_kind: str, weights: str | None = N
     if input_kind not in ("rgbd", "rgb"):
         raise InputError(f"--input {input_kind!r}; allowed: rgbd, rgb")
     weights = weights or f"models/weights/gnet_{input_kind}.pt"
-    if not pathlib.Path(weights).is_file():
+    if not (pathlib.Path(weights).is_file() or (REPO_ROOT / weights).is_file()):
         raise InputError(f"--perception gnet: no weights at {weights} (train them with "
                          f"`v2c train gnet`, or give --weights)")
     return GNet(weights=weights, input=input_kind)
@@ -230,5 +233,5 @@ def run_grasp_trials(trials: int, seed: int, grasp_detector: GraspDetector, json
             results.append(result)
     summary = summarise(results)
     write_text_atomic(json_path, json.dumps(summary, indent=2) + "\n")
-    log.unlink()
+    log.unlink(missing_ok=True)
     return summary, results

@@ -173,11 +173,13 @@ class GNet(nn.Module):
                          mask on its full-size rgb image (N may be 0)
           "crop_labels": (N,) long in 0..16, position of the object's category in CATEGORY_NAMES
                          (its class index - 1)
+          "seg_weight":  optional (K,) float, a weight per segmentation class (SegNet's class
+                         balancing); the pixel losses are then a weighted mean
         L_seg is the pixel-wise cross entropy averaged over all B*h*w pixels, L_cls the cross
         entropy averaged over the N crops (0 when N is 0).
         """
         seg, cls = self(batch["images"], batch.get("crops"))
-        seg_loss = F.cross_entropy(seg, batch["seg_target"])
+        seg_loss = F.cross_entropy(seg, batch["seg_target"], weight=batch.get("seg_weight"))
         if cls is None:
             cls_loss = seg_loss.new_zeros(())
         else:

@@ -11,7 +11,8 @@ improvement over the paper's binary mask: clusters are taken per category, so a 
 and two blocks side by side stay apart); its grasp labels still come from the classifier.
 
 After every epoch the whole state (weights, optimiser, epoch, history) goes atomically to
-``<out>.ckpt``; ``train`` resumes from it when it exists (with the same settings), and the final
+``<out>.ckpt``; ``train`` resumes from it when it exists (with the same settings, except that
+the epoch count may grow, which stretches the learning-rate schedule), and the final
 weights are written with ``GNet.save`` to ``out``. Per-epoch metrics: the mean loss parts and a
 quick foreground IoU on up to ``val_images`` test-split images at the network's resolution.
 """
@@ -111,7 +112,7 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
             saved = ckpt["settings"]
         except Exception as e:
             raise InputError(f"{ckpt_path}: unreadable training checkpoint ({type(e).__name__}); delete it to start over") from e
-        if saved != _jsonable(settings):
+        if _comparable(saved) != _comparable(_jsonable(settings)):
             raise InputError(f"{ckpt_path}: a checkpoint of a run with other settings; delete it to start over")
         model.load_state_dict(ckpt["state_dict"])
         optimizer.load_state_dict(ckpt["optimizer"])
@@ -155,6 +156,12 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
                         "optimizer": optimizer.state_dict(), "epoch": epoch + 1, "history": history}, tmp)
     model.save(out)
     return history
+
+
+def _comparable(settings: dict) -> dict:
+    """The settings a resumed run must share with the checkpoint's: all but the epoch count
+    (a run may be extended by more epochs)."""
+    return {**settings, "train": {k: v for k, v in settings["train"].items() if k != "epochs"}}
 
 
 def _jsonable(x):

@@ -81,8 +81,10 @@ def heights_in_rectangle(grasp: Grasp, depth_image: np.ndarray, camera: CameraMo
     depth = np.asarray(depth_image, dtype=np.float64).reshape(camera.height, camera.width)
     half_w, half_h = grasp.width / 2, grasp.height / 2
     reach = math.hypot(half_w, half_h)
-    u0, u1 = max(0, int(math.floor(grasp.x - reach))), min(camera.width, int(math.ceil(grasp.x + reach)) + 1)
-    v0, v1 = max(0, int(math.floor(grasp.y - reach))), min(camera.height, int(math.ceil(grasp.y + reach)) + 1)
+    u0 = max(0, int(math.floor(grasp.x - reach)))
+    u1 = min(camera.width, int(math.ceil(grasp.x + reach)) + 1)
+    v0 = max(0, int(math.floor(grasp.y - reach)))
+    v1 = min(camera.height, int(math.ceil(grasp.y + reach)) + 1)
     if u0 >= u1 or v0 >= v1:
         return np.zeros(0)
     uu, vv = np.meshgrid(np.arange(u0, u1, dtype=np.float64), np.arange(v0, v1, dtype=np.float64))
@@ -177,7 +179,8 @@ def grasp_to_pose(grasp: Grasp, depth_image: np.ndarray, camera: CameraModel,
                      opening_m=min(width_m + margin, max_opening), top_z=top_z, width_m=width_m)
 
 
-def surface_point(grasp: Grasp, depth_image: np.ndarray, camera: CameraModel) -> tuple[np.ndarray, float]:
+def surface_point(grasp: Grasp, depth_image: np.ndarray,
+                  camera: CameraModel) -> tuple[np.ndarray, float]:
     """The centre (x, y) of the object under ``grasp`` in the world (m) and its top's height,
     as a target to place something on or into. Raises ValueError without valid depth."""
     top_z = object_top_height(grasp, depth_image, camera)

@@ -5,7 +5,9 @@ alone, see ``systems.station.make_control_plant``): the tcp frame within ``posit
 (m) of the wanted position and ``orientation_tolerance`` (rad) of the wanted orientation, the
 fingertips and the wrist kept above the table, seeded with the previous keyframe's solution and
 a quadratic cost towards it (so consecutive keyframes stay on one arm branch and the joints move
-little). The finger joints are not part of the problem (held at zero).
+little), that solution first turned towards the target by the shoulder pan (the azimuth about
+the base) and the last wrist joint (the yaw), which a local solver cannot be trusted to find
+from afar. The finger joints are not part of the problem (held at zero).
 """
 
 from __future__ import annotations

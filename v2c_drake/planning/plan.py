@@ -147,8 +147,8 @@ def check_path(ik: ArmIk, plan: ArmPlan, dt: float) -> None:
     """Raises PlanningFailure naming the keyframe whose segment takes a clearance point of the
     arm (``ik.CLEARANCE_POINTS``) more than 2 mm below its allowed height."""
     ends = sorted(plan.keyframe_times.items(), key=lambda item: item[1])
-    for t in np.arange(0.0, plan.duration + dt, dt):
-        q = plan.q.value(min(t, plan.duration))[:, 0]
+    for t in np.minimum(np.arange(0.0, plan.duration + dt, dt), plan.duration):
+        q = plan.q.value(t)[:, 0]
         for frame_name, point, z_min in CLEARANCE_POINTS:
             z = ik.frame_position(frame_name, point, q)[2]
             if z < z_min - 0.002:

@@ -51,10 +51,11 @@ def segment_duration(q_from: np.ndarray, q_to: np.ndarray, velocity_limits: np.n
 
 
 def time_keyframes(q_start: np.ndarray, names: list[str], qs: list[np.ndarray],
-                   openings: list[float], min_durations: list[float], velocity_limits: np.ndarray, speed_fraction: float = 0.5) -> ArmPlan:
+                   openings: list[float], min_durations: list[float],
+                   velocity_limits: np.ndarray, speed_fraction: float = 0.5) -> ArmPlan:
     """The timed plan from ``q_start`` through keyframes ``qs`` (named ``names``), each reached
     no sooner than its ``min_durations`` entry after the previous one, the gripper commanded to
-    ``openings[k]`` on the way to keyframe k and after the last one."""
+    ``openings[k]`` on the way to keyframe k (the last one's held after the end)."""
     times = [0.0]
     samples = [np.asarray(q_start, dtype=float)]
     keyframe_times = {}

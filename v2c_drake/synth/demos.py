@@ -242,13 +242,13 @@ def demo_keyframes(spec: DemoSpec, hand: Hand) -> tuple[list[_Key], RigidTransfo
 
 def _interpolate(keys: list[_Key], s: float) -> tuple[RigidTransform, float, bool, bool]:
     """Palm pose, closure, whether the object is held now, and whether it has been released."""
-    for k0, k1 in zip(keys, keys[1:]):
+    for i, (k0, k1) in enumerate(zip(keys, keys[1:])):
         if s <= k1.t:
             a = _smooth((s - k0.t) / (k1.t - k0.t))
             p = (1 - a) * k0.p + a * k1.p
             yaw = (1 - a) * k0.yaw + a * k1.yaw
             closure = (1 - a) * k0.closure + a * k1.closure
-            released = not k0.holding and any(k.holding for k in keys[:keys.index(k0)])
+            released = not k0.holding and any(k.holding for k in keys[:i])
             return _palm_pose(p, yaw), closure, k0.holding, released
     last = keys[-1]
     return _palm_pose(last.p, last.yaw), last.closure, False, True

@@ -436,3 +436,15 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
         bar.update()
     bar.close()
     return len(pending), len(todo) - len(pending)
+
+
+def synth_images_per_s(images: int = 50) -> float:
+    """Images per second that ``generate_dataset`` renders and writes in one process (one batch
+    of ``images``: the plant, renderer and pool built once, then each image posed, rendered,
+    noised, labelled and written), into a temporary directory."""
+    import time
+
+    with tempfile.TemporaryDirectory(prefix="v2c_gnet_bench_") as tmp:
+        t0 = time.perf_counter()
+        generate_dataset(tmp, images, seed=0, batch_size=images, progress=False)
+        return images / (time.perf_counter() - t0)

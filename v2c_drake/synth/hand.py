@@ -1,7 +1,8 @@
 """A person's hand and forearm made of primitives, as kinematic bodies of a MultibodyPlant.
 
 The hand is 12 free bodies with visual geometry only: a palm box, four fingers and a thumb of
-two capsule segments each, and a forearm cylinder. Nothing is simulated; the demo renderer sets
+two cylinder segments each, and a forearm cylinder (cylinders, not capsules: RenderEngineVtk
+tessellates capsules finely, and ten of them triple a software-rendered frame's time). Nothing is simulated; the demo renderer sets
 every body's pose per frame with ``MultibodyPlant.SetFreeBodyPose`` from ``hand_body_poses``.
 
 Palm frame P (metres): origin at the palm box's centre, +x towards the fingers, +z out of the
@@ -16,7 +17,7 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.geometry import Box, Capsule, Cylinder
+from pydrake.geometry import Box, Cylinder
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RigidBody, SpatialInertia
@@ -65,15 +66,15 @@ def add_hand(plant: MultibodyPlant, skin_rgba: np.ndarray, right: bool,
         bodies[name] = b
 
     body("palm", Box(*shape.palm), RigidTransform())
-    # cylinders and capsules lie along their z axis: turn it onto the body's +x
+    # cylinders lie along their z axis: turn it onto the body's +x
     along_x = RigidTransform(RotationMatrix.MakeYRotation(math.pi / 2))
     body("forearm", Cylinder(shape.forearm_radius, shape.forearm_length), along_x)
     for name, (l1, l2) in zip(SEGMENTS[:4], shape.finger_lengths):
         for k, length in ((1, l1), (2, l2)):
-            body(f"{name}_{k}", Capsule(shape.finger_radius, length),
+            body(f"{name}_{k}", Cylinder(shape.finger_radius, length),
                  RigidTransform(along_x.rotation(), [length / 2, 0, 0]))
     for k, length in ((1, shape.thumb_lengths[0]), (2, shape.thumb_lengths[1])):
-        body(f"thumb_{k}", Capsule(shape.thumb_radius, length),
+        body(f"thumb_{k}", Cylinder(shape.thumb_radius, length),
              RigidTransform(along_x.rotation(), [length / 2, 0, 0]))
     return Hand(bodies, shape, right)
 

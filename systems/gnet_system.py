@@ -1,0 +1,76 @@
+"""GNetSystem: the learned grasp detector (GNet) on the robot camera's images."""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
+
+from v2c_drake.errors import InputError
+from v2c_drake.gnet.model import Detection, GNet
+from v2c_drake.scenario import GNet as GNetConfig
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+class GNetSystem(LeafSystem):
+    """Inputs ``color_image`` (ImageRgba8U) and ``depth_image`` (ImageDepth32F, metres; unused
+    by an "rgb" network); outputs ``grasps`` (list[Grasp], pixel rectangles labelled by the
+    classifier, as OracleGrasps gives), ``object_mask`` (HxW bool array) and ``colour_mask``
+    (HxWx3 uint8 array), all from one ``GNet.detect`` call.
+
+    Detection runs only when an output is evaluated and is cached on the input images, so a
+    simulation that never asks costs nothing, and asking for all three outputs runs GNet once.
+
+    ``weights``: a GNet checkpoint path (relative paths are tried from the working directory,
+    then from the repository root) or a scenario ``!GNet`` config (its ``weights`` and
+    ``input``); ``input`` ("rgbd" or "rgb") must be what the network was trained on. A missing or
+    unreadable file, or a mismatched input, is an InputError naming the file and how to train one.
+    """
+
+    def __init__(self, weights: str | pathlib.Path | GNetConfig, input: str = "rgbd"):
+        super().__init__()
+        if isinstance(weights, GNetConfig):
+            weights, input = weights.weights, weights.input
+        path = pathlib.Path(weights)
+        if not path.is_absolute() and not path.exists() and (REPO / path).exists():
+            path = REPO / path
+        self._model = GNet.load(path)
+        if self._model.config.input != input:
+            raise InputError(f"{path}: a GNet-{self._model.config.input.upper()} network, but input "
+                             f"{input!r} was asked for; train one with `v2c train gnet --input {input}`")
+        color = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+        depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
+        empty = Detection([], np.zeros((0, 0), bool), np.zeros((0, 0, 3), np.uint8))
+        self._detection = self.DeclareCacheEntry(
+            description="detection",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(empty), calc=self._calc_detection),
+            prerequisites_of_calc={color.ticket(), depth.ticket()},
+        )
+        prerequisites = {self._detection.ticket()}
+        self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make([]),
+                                       lambda c, out: out.set_value(list(self._detect(c).grasps)),
+                                       prerequisites_of_calc=prerequisites)
+        self.DeclareAbstractOutputPort("object_mask", lambda: AbstractValue.Make(empty.object_mask),
+                                       lambda c, out: out.set_value(self._detect(c).object_mask),
+                                       prerequisites_of_calc=prerequisites)
+        self.DeclareAbstractOutputPort("colour_mask", lambda: AbstractValue.Make(empty.colour_mask),
+                                       lambda c, out: out.set_value(self._detect(c).colour_mask),
+                                       prerequisites_of_calc=prerequisites)
+
+    @property
+    def model(self) -> GNet:
+        return self._model
+
+    def _detect(self, context) -> Detection:
+        return self._detection.Eval(context)
+
+    def _calc_detection(self, context, value) -> None:
+        rgb = np.ascontiguousarray(self.GetInputPort("color_image").Eval(context).data[:, :, :3])
+        depth = None
+        if self._model.config.input == "rgbd":
+            depth = self.GetInputPort("depth_image").Eval(context).data[:, :, 0]
+        value.set_value(self._model.detect(rgb, depth))

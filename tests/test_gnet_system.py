@@ -1,0 +1,85 @@
+"""GNetSystem (systems/gnet_system.py) in a diagram with the station: with the shipped weights it
+finds the objects of the default scenario (stack_blocks) with their labels, where the oracle
+(ground truth from the label image) puts them."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from pydrake.systems.framework import DiagramBuilder
+
+from systems.gnet_system import GNetSystem
+from systems.oracle_grasps import OracleGrasps
+from systems.station import make_station, object_labels, ur5_default_state
+from v2c_drake.errors import InputError
+from v2c_drake.gnet.cli import default_weights
+from v2c_drake.gnet.grasp import rectangle_matches
+from v2c_drake.scenario import DEFAULT_SCENARIO, GNet as GNetConfig, load_scenario, resolve_placements
+
+torch.set_num_threads(2)
+
+
+@pytest.fixture(scope="module", params=["rgbd", "rgb"])
+def diagram(request):
+    """station -> GNetSystem (shipped weights) and station -> OracleGrasps, inputs fixed."""
+    scenario = load_scenario(DEFAULT_SCENARIO)
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_station(scenario))
+    gnet = builder.AddNamedSystem("gnet", GNetSystem(default_weights(request.param), request.param))
+    plant = station.GetSubsystemByName("plant")
+    oracle = builder.AddNamedSystem("oracle", OracleGrasps(object_labels(plant, resolve_placements(scenario))))
+    for image in ("color_image", "depth_image"):
+        builder.Connect(station.GetOutputPort(f"robot_camera.{image}"), gnet.GetInputPort(image))
+    builder.Connect(station.GetOutputPort("robot_camera.label_image"), oracle.GetInputPort("label_image"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    station_context = station.GetMyMutableContextFromRoot(context)
+    station.GetInputPort("ur5.desired_state").FixValue(station_context, ur5_default_state(station))
+    station.GetInputPort("gripper.opening").FixValue(station_context, [0.0])
+    return gnet, oracle, context
+
+
+def test_finds_the_objects_with_their_labels(diagram):
+    gnet, oracle, context = diagram
+    grasps = gnet.GetOutputPort("grasps").Eval(gnet.GetMyContextFromRoot(context))
+    truth = oracle.GetOutputPort("grasps").Eval(oracle.GetMyContextFromRoot(context))
+    assert sorted(g.label for g in grasps) == sorted(g.label for g in truth)  # 4 blocks
+    for t in truth:
+        (g,) = [g for g in grasps if g.label == t.label]
+        assert math.hypot(g.x - t.x, g.y - t.y) < 3.0  # pixels
+        # a block is grasped across either pair of faces: compare against both
+        turned = type(t)(t.x, t.y, t.theta + math.pi / 2, t.width, t.height, t.label)
+        assert rectangle_matches(g, t) or rectangle_matches(g, turned)
+        assert g.score > 0.5
+
+
+def test_masks_and_detection_runs_once(diagram, monkeypatch):
+    gnet, _, context = diagram
+    calls = []
+    detect = gnet.model.detect
+    monkeypatch.setattr(gnet.model, "detect", lambda *a: calls.append(1) or detect(*a))
+    fresh = context.Clone()  # an empty cache
+    sub = gnet.GetMyContextFromRoot(fresh)
+    mask = gnet.GetOutputPort("object_mask").Eval(sub)
+    colour = gnet.GetOutputPort("colour_mask").Eval(sub)
+    gnet.GetOutputPort("grasps").Eval(sub)
+    assert len(calls) == 1
+    assert mask.shape == (360, 480) and mask.dtype == bool and 0.01 < mask.mean() < 0.2
+    assert colour.shape == (360, 480, 3) and np.all(colour[~mask] == 0)
+
+
+def test_scenario_config_selects_weights_and_input():
+    system = GNetSystem(GNetConfig(weights="models/weights/gnet_rgb.pt", input="rgb"))
+    assert system.model.config.input == "rgb"
+
+
+def test_bad_weights_are_one_line_errors(tmp_path):
+    with pytest.raises(InputError, match="v2c train gnet"):
+        GNetSystem(tmp_path / "missing.pt")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(InputError, match="corrupt.pt.*v2c train gnet"):
+        GNetSystem(corrupt)
+    with pytest.raises(InputError, match="--input rgb"):
+        GNetSystem(default_weights("rgbd"), input="rgb")

@@ -1,0 +1,75 @@
+"""Training (v2c_drake.gnet.train) and evaluation (v2c_drake.evaluation.gnet_eval) of GNet on a
+tiny synthetic set: the loss falls, a run resumes from its checkpoint, eval writes its keys."""
+
+import json
+
+import pytest
+import torch
+
+from v2c_drake.cli import main
+from v2c_drake.evaluation.gnet_eval import evaluate
+from v2c_drake.gnet.classifier import ClassifierConfig
+from v2c_drake.gnet.model import GNet, GNetConfig
+from v2c_drake.gnet.segnet import SegNetConfig
+from v2c_drake.gnet.train import TrainConfig, checkpoint_path, train
+from v2c_drake.synth.gnet_scenes import generate_dataset
+
+torch.set_num_threads(1)
+
+TINY = GNetConfig(
+    input="rgbd",
+    segnet=SegNetConfig(in_channels=4, widths=(8, 16, 32), convs_per_stage=(1, 1, 1), num_classes=18),
+    classifier=ClassifierConfig(input_size=32, widths=(8, 16, 16, 32, 32), hidden=(32, 32), dropout=0.0),
+    resolution=(48, 64),
+)
+FAST = dict(batch_size=2, lr=0.05, warmup_steps=1, val_images=2)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("gnet_train")
+    generate_dataset(root, 4, seed=5, progress=False)
+    return root
+
+
+@pytest.fixture(scope="module")
+def runs(data, tmp_path_factory):
+    """A 4-epoch run, and the same run stopped after 2 epochs and then resumed to 4."""
+    out = tmp_path_factory.mktemp("weights")
+    full = train(data, out / "full.pt", gnet_config=TINY, config=TrainConfig(epochs=4, **FAST),
+                 progress=False, log=lambda _: None)
+    first = train(data, out / "part.pt", gnet_config=TINY, config=TrainConfig(epochs=2, **FAST),
+                  progress=False, log=lambda _: None)
+    messages = []
+    resumed = train(data, out / "part.pt", gnet_config=TINY, config=TrainConfig(epochs=4, **FAST),
+                    progress=False, log=messages.append)
+    return out, full, first, resumed, messages
+
+
+def test_training_lowers_the_loss(runs):
+    _, full, *_ = runs
+    assert [h["epoch"] for h in full] == [1, 2, 3, 4]
+    assert full[-1]["loss_total"] < full[0]["loss_total"]
+    assert full[-1]["loss_seg"] < full[0]["loss_seg"]
+    assert 0.0 <= full[-1]["val_foreground_iou"] <= 1.0
+
+
+def test_resume_continues_from_the_checkpoint(runs):
+    out, _, first, resumed, messages = runs
+    assert checkpoint_path(out / "part.pt").is_file()
+    assert any("resuming" in m and "after epoch 2" in m for m in messages)
+    assert [h["epoch"] for h in resumed] == [1, 2, 3, 4]
+    assert resumed[:2] == first  # the first two epochs were not run again
+    assert GNet.load(out / "part.pt").config == TINY
+
+
+def test_eval_writes_the_metrics(runs, data, tmp_path, capsys):
+    out = runs[0]
+    metrics = tmp_path / "m.json"
+    assert main(["eval", "gnet", "--data", str(data), "--weights", str(out / "full.pt"),
+                 "--split", "all", "--json", str(metrics)]) == 0
+    result = json.loads(metrics.read_text())
+    assert {"foreground_iou", "class_accuracy", "rectangle_accuracy", "per_category"} <= set(result)
+    assert 0.0 <= result["foreground_iou"] <= 1.0 and result["images"] == 4
+    assert "foreground IoU" in capsys.readouterr().out
+    assert result == evaluate(GNet.load(out / "full.pt"), data, "all", progress=False)

@@ -1,0 +1,39 @@
+"""OracleGrasps: ground-truth grasps from the rendered label image, labelled by category, centred
+on the objects' images."""
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from systems.oracle_grasps import OracleGrasps
+from systems.station import make_station, object_labels
+from v2c_drake.planning.grasp_pose import CameraModel
+from v2c_drake.scenario import DEFAULT_SCENARIO, load_scenario, resolve_placements
+from v2c_drake import labels
+
+
+def test_oracle_grasps_label_and_locate_every_object():
+    scenario = load_scenario(DEFAULT_SCENARIO)
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", make_station(scenario))
+    placements = resolve_placements(scenario)
+    oracle = builder.AddNamedSystem(
+        "oracle", OracleGrasps(object_labels(station.GetSubsystemByName("plant"), placements)))
+    builder.Connect(station.GetOutputPort("robot_camera.label_image"),
+                    oracle.GetInputPort("label_image"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    grasps = oracle.GetOutputPort("grasps").Eval(oracle.GetMyContextFromRoot(context))
+
+    assert sorted(g.label for g in grasps) == sorted(p.category for p in placements)
+    camera = CameraModel.from_config(scenario.cameras["robot_camera"])
+    X_CW = camera.X_WC.inverse()
+    for placement in placements:
+        grasp = next(g for g in grasps if g.label == placement.category)
+        top = labels.category(placement.category).height
+        p_C = X_CW @ np.array([placement.x, placement.y, top])
+        u = camera.fx * p_C[0] / p_C[2] + camera.cx
+        v = camera.fy * p_C[1] / p_C[2] + camera.cy
+        # The top face's centre, within the few pixels that the visible side faces add.
+        assert np.hypot(grasp.x - u, grasp.y - v) < 6.0, placement.category
+        # A 5 cm block seen from about 0.8 m is about 27 pixels across.
+        assert 22 < grasp.opening_px < 40

@@ -1,0 +1,174 @@
+"""Planning: pixels + depth to grasp poses, keyframe IK across the workspace, timed trajectories
+within the UR5's limits, and failures that name the keyframe."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from systems.station import make_control_plant
+from v2c_drake.gnet.grasp import Grasp
+from v2c_drake.planning.grasp_pose import (CameraModel, GraspPose, grasp_to_pose, pixel_to_world,
+                                           top_down_rotation)
+from v2c_drake.planning.ik import CLEARANCE_POINTS, ArmIk
+from v2c_drake.planning.plan import (PlanConfig, PlanningFailure, pick_keyframes, place_keyframes,
+                                     plan_keyframes)
+from v2c_drake.scenario import DEFAULT_SCENARIO, load_scenario
+
+HOME = np.array([3.1416, -1.9, 1.9, -1.5708, -1.5708, 0.0])
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(DEFAULT_SCENARIO)
+
+
+@pytest.fixture(scope="module")
+def ik(scenario):
+    return ArmIk(make_control_plant(scenario))
+
+
+@pytest.fixture(scope="module")
+def camera(scenario):
+    return CameraModel.from_config(scenario.cameras["robot_camera"])
+
+
+def project(p_W, camera):
+    """World point -> (u, v, depth), the inverse of pixel_to_world."""
+    p_C = camera.X_WC.inverse() @ np.asarray(p_W, dtype=float)
+    return (camera.fx * p_C[0] / p_C[2] + camera.cx, camera.fy * p_C[1] / p_C[2] + camera.cy, p_C[2])
+
+
+def synthetic_depth(camera, box_centre, box_yaw, box_size, box_height):
+    """Depth image of the table (z = 0) with a box's top face at z = box_height."""
+    v, u = np.mgrid[0:camera.height, 0:camera.width].astype(float)
+    rays = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)])
+    R = camera.X_WC.rotation().matrix()
+    ray_z = np.tensordot(R[2], rays, axes=1)
+    z_cam = camera.X_WC.translation()[2]
+    depth = (0.0 - z_cam) / ray_z
+    top_depth = (box_height - z_cam) / ray_z
+    p = camera.X_WC.translation()[:, None, None] + np.tensordot(R, rays * top_depth, axes=1)
+    c, s = math.cos(box_yaw), math.sin(box_yaw)
+    dx, dy = p[0] - box_centre[0], p[1] - box_centre[1]
+    inside = (np.abs(c * dx + s * dy) <= box_size[0] / 2) & (np.abs(-s * dx + c * dy) <= box_size[1] / 2)
+    depth[inside] = top_depth[inside]
+    return depth.astype(np.float32)
+
+
+def test_camera_model_matches_the_scenario_camera(camera):
+    # The robot camera is 0.85 m above (0.52, 0): the image centre sees that point of the table;
+    # image right is world -y and image down is world -x.
+    np.testing.assert_allclose(pixel_to_world(camera.cx, camera.cy, 0.85, camera), [0.52, 0, 0],
+                               atol=1e-9)
+    right = pixel_to_world(camera.cx + 100, camera.cy, 0.85, camera)
+    down = pixel_to_world(camera.cx, camera.cy + 100, 0.85, camera)
+    assert right[1] < -0.1 and abs(right[0] - 0.52) < 1e-9
+    assert down[0] < 0.42 and abs(down[1]) < 1e-9
+    u, v, d = project([0.6, -0.2, 0.05], camera)
+    np.testing.assert_allclose(pixel_to_world(u, v, d, camera), [0.6, -0.2, 0.05], atol=1e-9)
+
+
+def test_grasp_pose_from_rectangle_and_depth_with_holes(camera):
+    centre, yaw, size = (0.58, 0.12), math.radians(25), (0.08, 0.05)
+    depth = synthetic_depth(camera, centre, yaw, size, box_height=0.05)
+    u, v, d = project([*centre, 0.05], camera)
+    depth[int(v) - 3:int(v) + 3, int(u) - 3:int(u) + 3] = np.nan  # holes: no return
+    depth[int(v) + 5, :] = np.inf
+    depth[int(v) - 6, :] = 0.0
+    # The box's long side (world direction yaw) in the image, where right is -y and down is -x.
+    theta = math.atan2(-math.cos(yaw), -math.sin(yaw))
+    theta = (theta + math.pi / 2) % math.pi - math.pi / 2
+    px_per_m = camera.fx / d
+    grasp = Grasp(u, v, theta, size[0] * px_per_m, size[1] * px_per_m, label="box")
+    pose = grasp_to_pose(grasp, depth, camera)
+    assert pose.top_z == pytest.approx(0.05, abs=2e-3)
+    assert pose.width_m == pytest.approx(0.05, abs=2e-3)
+    assert pose.opening_m > pose.width_m + 0.01
+    p = pose.X_WG.translation()
+    np.testing.assert_allclose(p[:2], centre, atol=2e-3)
+    assert 0.02 < p[2] < 0.05  # between the table and the top, fingertips clear of the table
+    R = pose.X_WG.rotation().matrix()
+    np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-9)  # pointing down
+    short_side = [-math.sin(yaw), math.cos(yaw), 0.0]
+    assert abs(np.dot(R[:, 1], short_side)) == pytest.approx(1.0, abs=1e-6)  # closes across it
+
+
+def test_grasp_pose_without_depth_is_an_error(camera):
+    depth = np.full((camera.height, camera.width), np.nan, dtype=np.float32)
+    with pytest.raises(ValueError, match="no valid depth"):
+        grasp_to_pose(Grasp(240, 180, 0.0, 40, 30, label="red_block"), depth, camera)
+
+
+def test_ik_reaches_poses_across_the_workspace(ik):
+    rng = np.random.default_rng(0)
+    for x in (0.35, 0.5, 0.7):
+        for y in (-0.3, 0.0, 0.3):
+            for z in (0.03, 0.15, 0.3):
+                yaw = rng.uniform(-math.pi, math.pi)
+                X_WG = RigidTransform(top_down_rotation([math.cos(yaw), math.sin(yaw), 0]), [x, y, z])
+                result = ik.solve(X_WG, HOME)
+                assert result.success, f"no solution at ({x}, {y}, {z})"
+                X = ik.tcp_pose(result.q)
+                assert np.linalg.norm(X.translation() - [x, y, z]) <= 2e-3
+                angle = X.rotation().InvertAndCompose(X_WG.rotation()).ToAngleAxis().angle()
+                assert angle <= math.radians(1.0) + 1e-6
+                assert np.all(result.q >= ik.lower) and np.all(result.q <= ik.upper)
+
+
+def grasp_at(x, y, yaw, top=0.05, width=0.05):
+    X_WG = RigidTransform(top_down_rotation([-math.sin(yaw), math.cos(yaw), 0]), [x, y, 0.028])
+    return GraspPose(X_WG=X_WG, opening_m=width + 0.025, top_z=top, width_m=width)
+
+
+def test_pick_and_place_trajectory_respects_limits_and_clears_the_table(ik):
+    config = PlanConfig()
+    grasp = grasp_at(0.45, 0.2, 0.4)
+    keyframes = pick_keyframes(grasp, config) + place_keyframes(
+        grasp, np.array([0.62, -0.18]), 0.09, "cup", config)
+    plan = plan_keyframes(ik, HOME, keyframes, config)
+    names = list(plan.keyframe_times)
+    assert names == ["pre_grasp", "grasp", "close", "lift", "transport", "place", "release",
+                     "retreat"]
+    np.testing.assert_allclose(plan.desired_state(0.0)[:6], HOME, atol=1e-12)
+    for t in np.linspace(0.0, plan.duration, 600):
+        x = plan.desired_state(t)
+        q, v = x[:6], x[6:]
+        assert np.all(q >= ik.lower) and np.all(q <= ik.upper)
+        assert np.all(np.abs(v) <= config.speed_fraction * ik.velocity_limits + 1e-9)
+        for frame, point, z_min in CLEARANCE_POINTS:
+            assert ik.frame_position(frame, point, q)[2] > z_min - 0.002
+    # The keyframes are reached: the grasp, and the place above the cup's rim.
+    X = ik.tcp_pose(plan.desired_state(plan.keyframe_times["grasp"])[:6])
+    np.testing.assert_allclose(X.translation(), grasp.X_WG.translation(), atol=2e-3)
+    X = ik.tcp_pose(plan.desired_state(plan.keyframe_times["place"])[:6])
+    np.testing.assert_allclose(X.translation()[:2], [0.62, -0.18], atol=2e-3)
+    assert X.translation()[2] > 0.09 + 0.028
+    # Jaws: open on the approach, closed from `close` until `release`, then open.
+    assert plan.gripper_opening(plan.keyframe_times["grasp"] - 0.1) == pytest.approx(0.075)
+    assert plan.gripper_opening(plan.keyframe_times["lift"]) == 0.0
+    assert plan.gripper_opening(plan.keyframe_times["transport"] + 0.1) == 0.0
+    assert plan.gripper_opening(plan.duration) == pytest.approx(0.075)
+
+
+def test_symmetric_grasp_picks_the_yaw_that_turns_the_wrist_less(ik):
+    # Two grasps of the same object differing by pi in yaw give the same plan.
+    plans = [plan_keyframes(ik, HOME, pick_keyframes(grasp_at(0.5, -0.1, yaw)))
+             for yaw in (0.3, 0.3 + math.pi)]
+    np.testing.assert_allclose(plans[0].desired_state(plans[0].duration),
+                               plans[1].desired_state(plans[1].duration), atol=1e-3)
+    first = plans[0].desired_state(plans[0].keyframe_times["pre_grasp"])[:6]
+    assert abs(first[5] - HOME[5]) <= math.pi / 2 + 0.2
+
+
+def test_unreachable_keyframe_is_named(ik):
+    with pytest.raises(PlanningFailure) as failure:
+        plan_keyframes(ik, HOME, pick_keyframes(grasp_at(0.95, 0.45, 0.0)))
+    assert failure.value.keyframe == "pre_grasp"
+    grasp = grasp_at(0.5, 0.0, 0.0)
+    with pytest.raises(PlanningFailure) as failure:
+        plan_keyframes(ik, HOME, pick_keyframes(grasp) + place_keyframes(
+            grasp, np.array([1.0, -0.5]), 0.05, "block"))
+    assert failure.value.keyframe == "transport"
+    assert "transport" in str(failure.value)

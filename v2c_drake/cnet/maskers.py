@@ -1,0 +1,135 @@
+"""Object masks for the VDM: GNet-RGB's segmentation (the paper), or the renderer's ground truth.
+
+``clip_colour_masks(first_frame, last_frame, masker)`` is the one way to get the two colour masks
+(paper eq. 2) whose difference is the VDM (``vdm.video_difference_map``). A masker maps one
+frame to an HxW bool object mask:
+
+- ``GNetMasker``: ``GNet.detect(rgb).object_mask`` of GNet-RGB. The demo camera sees the table
+  from higher up and with a wider lens than the robot camera GNet was trained on, so the frame is
+  first scaled to the robot camera's pixels per metre at the table and fitted into its 360x480
+  image (centre crop / edge padding); the mask is mapped back to the frame.
+- ``GroundTruthMasker``: the clip's rendered instance images (``synth.demos``), any object.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from typing import Protocol
+
+import cv2
+import numpy as np
+
+from v2c_drake.gnet.colour_mask import colour_mask
+from v2c_drake.scenario import DEFAULT_SCENARIO, REPO_ROOT, load_scenario
+
+GNET_RGB_WEIGHTS = REPO_ROOT / "models" / "weights" / "gnet_rgb.pt"
+ROBOT_IMAGE = (360, 480)  # (H, W) of the robot camera GNet was trained on
+
+
+class Masker(Protocol):
+    name: str
+
+    def object_mask(self, rgb: np.ndarray, which: str) -> np.ndarray:
+        """HxW bool mask of every object in ``rgb`` (HxWx3 uint8); ``which`` is ``first`` or
+        ``last``, the frame's place in the clip."""
+        ...
+
+
+def clip_colour_masks(first_frame: np.ndarray, last_frame: np.ndarray,
+                      masker: Masker) -> tuple[np.ndarray, np.ndarray]:
+    """The colour masks (HxWx3 uint8, eq. 2) of a clip's first and last frame."""
+    return (colour_mask(first_frame, masker.object_mask(first_frame, "first")),
+            colour_mask(last_frame, masker.object_mask(last_frame, "last")))
+
+
+class GroundTruthMasker:
+    """Masks from a clip's instance images (uint8 HxW, 0 = no object), first and last frame."""
+
+    name = "ground_truth"
+
+    def __init__(self, first_instances: np.ndarray, last_instances: np.ndarray):
+        self.instances = {"first": first_instances, "last": last_instances}
+
+    def object_mask(self, rgb: np.ndarray, which: str) -> np.ndarray:
+        mask = self.instances[which] > 0
+        if mask.shape != rgb.shape[:2]:
+            raise ValueError(f"instance image {mask.shape} and frame {rgb.shape[:2]} differ")
+        return mask
+
+
+@functools.cache
+def demo_to_robot_scale() -> float:
+    """Pixels per metre at the table of the robot camera over the demo camera's (default
+    scenario; both look straight down)."""
+    scenario = load_scenario(DEFAULT_SCENARIO)
+
+    def px_per_m(config) -> float:
+        focal = config.MakeCameras()[0].core().intrinsics().focal_y()
+        return focal / config.X_PB.GetDeterministicValue().translation()[2]
+
+    return px_per_m(scenario.cameras["robot_camera"]) / px_per_m(scenario.demo_camera)
+
+
+class GNetMasker:
+    """GNet-RGB's object masks (``GNet.load(weights).detect(rgb).object_mask``)."""
+
+    name = "gnet"
+
+    def __init__(self, weights: str | os.PathLike = GNET_RGB_WEIGHTS):
+        from v2c_drake.gnet.model import GNet
+
+        self.gnet = GNet.load(weights)
+        self.scale = demo_to_robot_scale()
+
+    def object_mask(self, rgb: np.ndarray, which: str) -> np.ndarray:
+        H, W = rgb.shape[:2]
+        big = cv2.resize(rgb, (round(W * self.scale), round(H * self.scale)),
+                         interpolation=cv2.INTER_LINEAR)
+        canvas, (r0, c0) = _fit(big, ROBOT_IMAGE)
+        mask = self.gnet.detect(canvas).object_mask  # (360, 480) bool
+        h, w = big.shape[:2]
+        full = np.zeros((h, w), np.uint8)
+        # rows/cols of ``big`` that the canvas kept
+        br0, bc0 = max(0, -r0), max(0, -c0)
+        kh, kw = min(h - br0, ROBOT_IMAGE[0] - max(0, r0)), min(w - bc0, ROBOT_IMAGE[1] - max(0, c0))
+        full[br0:br0 + kh, bc0:bc0 + kw] = mask[max(0, r0):max(0, r0) + kh, max(0, c0):max(0, c0) + kw]
+        return cv2.resize(full, (W, H), interpolation=cv2.INTER_NEAREST) > 0
+
+
+def _fit(image: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, tuple[int, int]]:
+    """``image`` centred in an image of ``size`` (H, W): cropped where larger, edge-padded where
+    smaller. Returns it and the canvas position (row, col) of the image's top-left corner."""
+    h, w = image.shape[:2]
+    H, W = size
+    r0, c0 = (H - h) // 2, (W - w) // 2
+    crop = image[max(0, -r0):max(0, -r0) + min(h, H), max(0, -c0):max(0, -c0) + min(w, W)]
+    top, left = max(0, r0), max(0, c0)
+    bottom, right = H - top - crop.shape[0], W - left - crop.shape[1]
+    canvas = cv2.copyMakeBorder(np.ascontiguousarray(crop), top, bottom, left, right,
+                                cv2.BORDER_REPLICATE)
+    return canvas, (r0, c0)
+
+
+def make_masker(name: str, first_instances: np.ndarray | None = None,
+                last_instances: np.ndarray | None = None) -> Masker:
+    """``gnet`` or ``ground_truth`` (which needs the clip's instance images)."""
+    if name == "gnet":
+        return _gnet_masker()
+    if first_instances is None or last_instances is None:
+        raise ValueError("the ground-truth masker needs the clip's instance images")
+    return GroundTruthMasker(first_instances, last_instances)
+
+
+@functools.cache
+def _gnet_masker() -> GNetMasker:
+    return GNetMasker()
+
+
+def resolve_masker_name(name: str) -> str:
+    """``auto`` -> ``gnet`` if GNet-RGB's weights exist, else ``ground_truth``."""
+    if name == "auto":
+        return "gnet" if os.path.isfile(GNET_RGB_WEIGHTS) else "ground_truth"
+    if name not in ("gnet", "ground_truth"):
+        raise ValueError(f"masker {name!r}: expected auto, gnet or ground_truth")
+    return name

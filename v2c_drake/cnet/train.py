@@ -1,0 +1,392 @@
+"""Training CNet and the V2C baseline on demo clips (``synth.demos``), and captioning a video.
+
+Three steps, each resumable:
+
+1. ``train_encoder``: pre-trains the project's ``FrameEncoder`` on the training split's frames
+   and VDMs, multi-label with ``ENCODER_HEADS`` (53 outputs): for a frame, which of the 17
+   categories are on the table and which hand (right/left) is in view; for a VDM, which
+   category moved and onto/into which category. Frames and VDMs supervise only their own
+   outputs (masked BCE). Written to ``models/weights/frame_encoder.pt``.
+2. ``extract_features``: F(I_t) of the 30 uniformly sampled frames and F(V) of every clip, by
+   the frozen encoder, cached once in ``DIR/features_<masker>.pt`` (with the encoder's digest;
+   a different encoder recomputes it).
+3. ``train_caption_model``: CNet (``--model cnet``) or V2C (``--model v2c``) by teacher forcing
+   on the cached features, checkpointed every epoch to ``<out>.ckpt`` and resumed from there.
+
+The VDM's masks come from ``maskers`` (GNet-RGB where its weights exist, else ground truth).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import pathlib
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from v2c_drake import labels
+from v2c_drake.cnet.encoder import EncoderConfig, FrameEncoder, frames_to_tensor
+from v2c_drake.cnet.maskers import clip_colour_masks, make_masker, resolve_masker_name
+from v2c_drake.cnet.model import CNet, model_config, uniform_frame_indices
+from v2c_drake.cnet.vdm import video_difference_map
+from v2c_drake.commands import HANDS, PAD_ID, encode, parse
+from v2c_drake.data.iit_v2c import Clip, read_annotations
+from v2c_drake.errors import InputError
+from v2c_drake.io import atomic_path
+from v2c_drake.scenario import REPO_ROOT
+from v2c_drake.synth.demos import clip_record, instance_masks, read_video
+
+WEIGHTS_DIR = REPO_ROOT / "models" / "weights"
+DEFAULT_ENCODER = WEIGHTS_DIR / "frame_encoder.pt"
+DEFAULT_WEIGHTS = {"cnet": WEIGHTS_DIR / "cnet.pt", "v2c": WEIGHTS_DIR / "v2c.pt"}
+K = labels.NUM_CLASSES
+# the pre-training head's outputs: [visible categories | hand in view | moved | target]
+ENCODER_HEADS = {"visible": (0, K), "hand": (K, K + 2), "moved": (K + 2, 2 * K + 2),
+                 "target": (2 * K + 2, 3 * K + 2)}
+# slim widths: pre-training and feature extraction must fit a shared 2-core CPU
+ENCODER_CONFIG = EncoderConfig(input_size=80, widths=(8, 16, 32, 64), feature_dim=512,
+                               num_classes=3 * K + 2)
+FRAMES_PER_CLIP = 2  # frames per training clip in encoder pre-training (and its VDM 4 times)
+
+
+# ---------------------------------------------------------------------------------------------
+# Clips and their inputs
+
+
+def load_split(data: str | pathlib.Path, split: str) -> list[Clip]:
+    """The clips of ``train``, ``test`` or ``all`` (train then test) of a demo data set."""
+    data = pathlib.Path(data)
+    if not data.is_dir():
+        raise InputError(f"{data}: no such data set folder; make one with `v2c data demos`")
+    names = ("train", "test") if split == "all" else (split,)
+    clips = []
+    for name in names:
+        clips += read_annotations(data / f"{name}.txt")
+    if not clips:
+        raise InputError(f"{data}: the {split} split has no clips")
+    return clips
+
+
+def clip_inputs(data: pathlib.Path, clip: Clip, masker_name: str,
+                num_frames: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """A clip's ``num_frames`` uniformly sampled frames uint8 (T, S, S, 3) and its VDM (S, S, 3)
+    from the annotated first and last frame's colour masks."""
+    frames, _ = read_video(data / "clips" / f"{clip.clip_id}.mp4")
+    first, last = instance_masks(data, clip.clip_id) if masker_name == "ground_truth" else (None, None)
+    return video_inputs(frames[clip.first_frame:clip.last_frame + 1],
+                        make_masker(masker_name, first, last), num_frames)
+
+
+def video_inputs(frames: np.ndarray, masker, num_frames: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    """Sampled frames and VDM of a whole video's frames (T, H, W, 3) with ``masker``."""
+    sampled = frames[uniform_frame_indices(len(frames), num_frames)]
+    return sampled, video_difference_map(*clip_colour_masks(frames[0], frames[-1], masker))
+
+
+# ---------------------------------------------------------------------------------------------
+# Frame encoder
+
+
+def _save_torch(obj, path: pathlib.Path) -> None:
+    with atomic_path(path) as tmp:
+        torch.save(obj, tmp)
+
+
+def load_encoder(path: str | pathlib.Path = DEFAULT_ENCODER) -> FrameEncoder:
+    """The pre-trained frame encoder at ``path``, in eval mode; InputError if missing or bad."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no frame encoder weights; train them with "
+                         "`v2c train encoder --data DIR`")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        config = dict(ckpt["config"])
+        config["widths"] = tuple(config["widths"])
+        encoder = FrameEncoder(EncoderConfig(**config))
+        encoder.load_state_dict(ckpt["state_dict"])
+    except Exception as e:  # noqa: BLE001 - any unpickling or shape failure is a bad file
+        raise InputError(f"{path}: not a frame encoder checkpoint ({type(e).__name__})") from None
+    return encoder.eval()
+
+
+def _digest(path: pathlib.Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def _frame_targets(record: dict, frame_index: int) -> np.ndarray:
+    y = np.zeros(ENCODER_CONFIG.num_classes, np.float32)
+    for obj in record["objects"]:
+        y[labels.category(obj["category"]).class_index - 1] = 1
+    if record["hand_visible"][frame_index]:
+        y[ENCODER_HEADS["hand"][0] + HANDS.index(record["hand"])] = 1
+    return y
+
+
+def _vdm_targets(command: str) -> np.ndarray:
+    y = np.zeros(ENCODER_CONFIG.num_classes, np.float32)
+    c = parse(command)
+    if c.obj is not None:
+        y[ENCODER_HEADS["moved"][0] + labels.category(c.obj).class_index - 1] = 1
+        y[ENCODER_HEADS["target"][0] + labels.category(c.target).class_index - 1] = 1
+    return y
+
+
+def _loss_masks() -> tuple[torch.Tensor, torch.Tensor]:
+    frame = torch.zeros(ENCODER_CONFIG.num_classes)
+    frame[:ENCODER_HEADS["hand"][1]] = 1
+    return frame, 1 - frame
+
+
+def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, seed: int,
+                     progress: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Images uint8 (N, 3, S, S), targets (N, 53) and loss masks (N, 53) for pre-training: per
+    clip FRAMES_PER_CLIP random frames and its VDM in 4 orientations (quarter turns, every other
+    one mirrored: they keep which object moved where)."""
+    rng = np.random.default_rng(seed)
+    size = ENCODER_CONFIG.input_size
+    frame_mask, vdm_mask = _loss_masks()
+    images, targets, masks = [], [], []
+    for clip in tqdm(clips, desc="encoder samples", unit="clip", disable=not progress):
+        record = clip_record(data, clip.clip_id)
+        frames, _ = read_video(data / "clips" / f"{clip.clip_id}.mp4")
+        picks = rng.choice(len(frames), size=min(FRAMES_PER_CLIP, len(frames)), replace=False)
+        first, last = (instance_masks(data, clip.clip_id) if masker_name == "ground_truth"
+                       else (None, None))
+        vdm = video_difference_map(*clip_colour_masks(frames[clip.first_frame],
+                                                      frames[clip.last_frame],
+                                                      make_masker(masker_name, first, last)))
+        vdms = np.stack([np.rot90(vdm if k % 2 == 0 else vdm[::-1], k) for k in range(4)])
+        x = frames_to_tensor(np.concatenate([frames[picks], vdms]), size)  # (n, 3, S, S)
+        images.append((x * 255).round().to(torch.uint8))
+        targets += [_frame_targets(record, int(i)) for i in picks] + [_vdm_targets(clip.command)] * 4
+        masks += [frame_mask] * len(picks) + [vdm_mask] * 4
+    return torch.cat(images), torch.from_numpy(np.stack(targets)), torch.stack(masks)
+
+
+def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_ENCODER,
+                  epochs: int = 4, seed: int = 0, masker: str = "auto", batch_size: int = 64,
+                  lr: float = 2e-3, progress: bool = True) -> dict:
+    """Pre-trains the frame encoder on the training split (see the module docstring); resumes
+    from ``<out>.ckpt`` after an interruption. Returns a summary dict."""
+    data, out = pathlib.Path(data), pathlib.Path(out)
+    masker_name = resolve_masker_name(masker)
+    clips = load_split(data, "train")
+    torch.manual_seed(seed)
+    start = time.perf_counter()
+    images, targets, masks = _encoder_samples(data, clips, masker_name, seed, progress)
+    encoder = FrameEncoder(ENCODER_CONFIG)
+    optimiser = torch.optim.AdamW(encoder.parameters(), lr=lr, weight_decay=1e-4)
+    ckpt_path = out.with_name(out.name + ".ckpt")
+    epoch0, losses = 0, []
+    if ckpt_path.is_file():
+        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        encoder.load_state_dict(ckpt["model"])
+        optimiser.load_state_dict(ckpt["optimiser"])
+        epoch0, losses = ckpt["epoch"], list(ckpt["losses"])
+    steps_per_epoch = (len(images) + batch_size - 1) // batch_size
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, lr, total_steps=epochs * steps_per_epoch)
+    for _ in range(epoch0 * steps_per_epoch):
+        schedule.step()
+    bar = tqdm(range(epoch0, epochs), desc="encoder", unit="epoch", disable=not progress)
+    for epoch in bar:
+        encoder.train()
+        order = torch.randperm(len(images), generator=torch.Generator().manual_seed(seed + epoch))
+        total = 0.0
+        for i in range(0, len(order), batch_size):
+            idx = order[i:i + batch_size]
+            x = images[idx].float() / 255.0
+            logits = encoder.classify(x)
+            bce = F.binary_cross_entropy_with_logits(logits, targets[idx], reduction="none")
+            loss = (bce * masks[idx]).sum() / masks[idx].sum()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+            schedule.step()
+            total += loss.item() * len(idx)
+        losses.append(total / len(images))
+        bar.set_postfix(loss=f"{losses[-1]:.4f}")
+        _save_torch({"model": encoder.state_dict(), "optimiser": optimiser.state_dict(),
+                     "epoch": epoch + 1, "losses": losses}, ckpt_path)
+    _save_torch({"config": dataclasses.asdict(ENCODER_CONFIG),
+                 "state_dict": encoder.state_dict()}, out)
+    ckpt_path.unlink(missing_ok=True)
+    return {"samples": len(images), "epochs": epochs, "loss": losses[-1] if losses else float("nan"),
+            "losses": losses, "wall_s": time.perf_counter() - start, "masker": masker_name}
+
+
+# ---------------------------------------------------------------------------------------------
+# Features
+
+
+def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path = DEFAULT_ENCODER,
+                     masker: str = "auto", progress: bool = True) -> dict:
+    """{"clip_ids", "frames" (N, 30, D) float32, "vdm" (N, D) float32} for every clip of the
+    data set, cached in ``DIR/features_<masker>.pt`` (recomputed if the encoder changed)."""
+    data, encoder_path = pathlib.Path(data), pathlib.Path(encoder_path)
+    masker_name = resolve_masker_name(masker)
+    encoder = load_encoder(encoder_path)
+    digest = _digest(encoder_path)
+    cache = data / f"features_{masker_name}.pt"
+    clips = load_split(data, "all")
+    ids = [c.clip_id for c in clips]
+    if cache.is_file():
+        cached = torch.load(cache, map_location="cpu", weights_only=True)
+        if cached["encoder"] == digest and cached["clip_ids"] == ids:
+            return {k: (v.float() if torch.is_tensor(v) else v) for k, v in cached.items()}
+    extractor = encoder.extractor()
+    frames_out, vdm_out = [], []
+    for clip in tqdm(clips, desc=f"features ({masker_name} masks)", unit="clip", disable=not progress):
+        sampled, vdm = clip_inputs(data, clip, masker_name)
+        f = extractor(np.concatenate([sampled, vdm[None]]))  # (31, D)
+        frames_out.append(f[:-1].half())
+        vdm_out.append(f[-1].half())
+    features = {"encoder": digest, "masker": masker_name, "clip_ids": ids,
+                "frames": torch.stack(frames_out), "vdm": torch.stack(vdm_out)}
+    _save_torch(features, cache)
+    return {k: (v.float() if torch.is_tensor(v) else v) for k, v in features.items()}
+
+
+def ensure_encoder(data: pathlib.Path, encoder_path: pathlib.Path, masker: str, seed: int,
+                   progress: bool) -> None:
+    if not encoder_path.is_file():
+        train_encoder(data, encoder_path, seed=seed, masker=masker, progress=progress)
+
+
+# ---------------------------------------------------------------------------------------------
+# Caption models
+
+
+def train_caption_model(data: str | pathlib.Path, model: str, out: str | pathlib.Path,
+                        epochs: int = 20, seed: int = 0,
+                        encoder_weights: str | pathlib.Path = DEFAULT_ENCODER,
+                        masker: str = "auto", batch_size: int = 32, lr: float = 2e-3,
+                        progress: bool = True) -> dict:
+    """Trains ``cnet`` or ``v2c`` on the training split's cached features and writes ``out``.
+
+    The frame encoder is pre-trained first if ``encoder_weights`` does not exist. Every epoch is
+    checkpointed to ``<out>.ckpt`` (model, optimiser, losses); a rerun resumes there."""
+    data, out, encoder_weights = pathlib.Path(data), pathlib.Path(out), pathlib.Path(encoder_weights)
+    config = model_config(model)
+    masker_name = resolve_masker_name(masker)
+    start = time.perf_counter()
+    ensure_encoder(data, encoder_weights, masker_name, seed, progress)
+    features = extract_features(data, encoder_weights, masker_name, progress)
+    index = {cid: i for i, cid in enumerate(features["clip_ids"])}
+    train = load_split(data, "train")
+    rows = torch.tensor([index[c.clip_id] for c in train])
+    frames, vdm = features["frames"][rows], features["vdm"][rows]
+    captions = torch.tensor([encode(c.command) for c in train])
+    # teacher forcing needs only the ids up to the longest caption's <eoc>; the rest is <pad>
+    captions = captions[:, :int((captions != PAD_ID).sum(1).max())]
+    torch.manual_seed(seed)
+    net = CNet(config)
+    optimiser = torch.optim.Adam(net.parameters(), lr=lr)
+    ckpt_path = out.with_name(out.name + ".ckpt")
+    epoch0, losses = 0, []
+    if ckpt_path.is_file():
+        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        net.load_state_dict(ckpt["model"])
+        optimiser.load_state_dict(ckpt["optimiser"])
+        epoch0, losses = ckpt["epoch"], list(ckpt["losses"])
+    bar = tqdm(range(epoch0, epochs), desc=model, unit="epoch", disable=not progress)
+    for epoch in bar:
+        net.train()
+        order = torch.randperm(len(train), generator=torch.Generator().manual_seed(seed + epoch))
+        total = 0.0
+        for i in range(0, len(order), batch_size):
+            idx = order[i:i + batch_size]
+            _, loss = net(frames[idx], vdm[idx] if config.use_vdm else None, captions[idx])
+            optimiser.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 5.0)
+            optimiser.step()
+            total += loss.item() * len(idx)
+        losses.append(total / len(train))
+        bar.set_postfix(loss=f"{losses[-1]:.4f}")
+        _save_torch({"model": net.state_dict(), "optimiser": optimiser.state_dict(),
+                     "epoch": epoch + 1, "losses": losses}, ckpt_path)
+    net.save(out)
+    ckpt_path.unlink(missing_ok=True)
+    return {"clips": len(train), "epochs": epochs, "loss": losses[-1] if losses else float("nan"),
+            "losses": losses, "wall_s": time.perf_counter() - start, "masker": masker_name}
+
+
+def predict(net: CNet, frames: torch.Tensor, vdm: torch.Tensor, batch_size: int = 256) -> list[str]:
+    """Greedy captions of cached features (N, 30, D) and (N, D)."""
+    out = []
+    for i in range(0, len(frames), batch_size):
+        v = vdm[i:i + batch_size] if net.config.use_vdm else None
+        out += net.caption(frames[i:i + batch_size], v)
+    return out
+
+
+class VideoCaptioner:
+    """A whole video's frames uint8 (T, H, W, 3) -> its command sentence: 30 sampled frames and
+    the VDM of the first and last frame (masks from ``masker``) through the frame encoder, then
+    greedy decoding by a CNet or V2C model."""
+
+    def __init__(self, net: CNet, encoder: FrameEncoder, masker):
+        self.net = net
+        self.extractor = encoder.extractor()
+        self.masker = masker
+
+    @classmethod
+    def load(cls, weights: str | pathlib.Path = DEFAULT_WEIGHTS["cnet"],
+             encoder_weights: str | pathlib.Path = DEFAULT_ENCODER, masker=None) -> VideoCaptioner:
+        """From weight files; ``masker`` None means GNet-RGB's (InputError without its weights)."""
+        net, encoder = CNet.load(weights), load_encoder(encoder_weights)
+        if masker is None:
+            if resolve_masker_name("auto") != "gnet":
+                raise InputError("the VDM needs GNet-RGB's weights (models/weights/gnet_rgb.pt)")
+            masker = make_masker("gnet")
+        return cls(net, encoder, masker)
+
+    def __call__(self, frames: np.ndarray) -> str:
+        sampled, vdm = video_inputs(frames, self.masker, self.net.config.num_frames)
+        f = self.extractor(np.concatenate([sampled, vdm[None]]))  # (31, D)
+        return predict(self.net, f[None, :-1], f[None, -1])[0]
+
+
+def caption_video(video: str | pathlib.Path, weights: str | pathlib.Path = DEFAULT_WEIGHTS["cnet"],
+                  encoder_weights: str | pathlib.Path = DEFAULT_ENCODER) -> str:
+    """The command sentence of a demonstration video file (mp4, avi).
+
+    The VDM uses GNet-RGB's masks where its weights exist; otherwise a clip made by
+    ``v2c data demos`` uses its ground-truth masks (``<clip>_first.png``/``_last.png`` beside
+    it), and any other video is an InputError."""
+    video = pathlib.Path(video)
+    frames, _ = read_video(video)
+    masker = None
+    if resolve_masker_name("auto") == "ground_truth":
+        pngs = [video.with_name(f"{video.stem}_{w}.png") for w in ("first", "last")]
+        if not all(p.is_file() for p in pngs):
+            raise InputError(f"{video}: the VDM needs GNet-RGB's weights "
+                             "(models/weights/gnet_rgb.pt) or the clip's ground-truth masks "
+                             f"{pngs[0].name}, {pngs[1].name} beside it")
+        masker = make_masker("ground_truth", *instance_masks(video.parent.parent, video.stem))
+    return VideoCaptioner.load(weights, encoder_weights, masker)(frames)
+
+
+def cnet_clip_ms(repeats: int = 3) -> float:
+    """Benchmark: ms to caption one rendered demo clip (frames in memory) with the shipped
+    CNet and frame encoder, 30 frames' and the VDM's features included (GNet-RGB masks where
+    its weights exist, else the clip's ground truth); the median of ``repeats`` after a warm-up."""
+    from v2c_drake.synth.demos import demo_camera, render_demo, sample_demo
+
+    camera = demo_camera()
+    clip = render_demo(sample_demo(0, 1, camera), camera)
+    masker = None
+    if resolve_masker_name("auto") == "ground_truth":
+        masker = make_masker("ground_truth", clip.first_instances, clip.last_instances)
+    captioner = VideoCaptioner.load(masker=masker)
+    captioner(clip.frames)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        captioner(clip.frames)
+        times.append(time.perf_counter() - start)
+    return 1000 * float(np.median(times))

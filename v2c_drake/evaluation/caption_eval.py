@@ -1,0 +1,59 @@
+"""`v2c eval caption`: CNet and the V2C baseline side by side on demo clips (paper Table II).
+
+Both models caption the same clips (greedy decoding) from the same cached features; each gets
+coco-caption's Bleu_1..4, METEOR, ROUGE_L and CIDEr (``metrics.caption_scores``, one reference
+per clip: its command) and the command accuracy (``metrics.command_accuracy``: exact, and per
+slot hand, verb, object, target).
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import torch
+
+from v2c_drake.cnet.metrics import SCORE_NAMES, caption_scores, command_accuracy
+from v2c_drake.cnet.model import CNet
+from v2c_drake.cnet.train import DEFAULT_ENCODER, extract_features, load_split, predict
+
+PAPER = {"cnet": (0.510, 0.465, 0.775, 4.676), "v2c": (0.136, 0.365, 0.593, 1.437)}
+
+
+def evaluate_captions(data: str | pathlib.Path, split: str = "test",
+                      cnet_weights: str | pathlib.Path = "models/weights/cnet.pt",
+                      v2c_weights: str | pathlib.Path = "models/weights/v2c.pt",
+                      encoder_weights: str | pathlib.Path = DEFAULT_ENCODER,
+                      masker: str = "auto", progress: bool = True) -> dict:
+    """{"cnet": {...}, "v2c": {...}, "clips": N, "split", "masker"}: per model the caption
+    scores, ``exact``, per-slot accuracies and ``parsed``."""
+    clips = load_split(data, split)
+    nets = {"cnet": CNet.load(cnet_weights), "v2c": CNet.load(v2c_weights)}
+    features = extract_features(data, encoder_weights, masker, progress)
+    index = {cid: i for i, cid in enumerate(features["clip_ids"])}
+    rows = torch.tensor([index[c.clip_id] for c in clips])
+    frames, vdm = features["frames"][rows], features["vdm"][rows]
+    references = {c.clip_id: [c.command] for c in clips}
+    results: dict = {"split": split, "clips": len(clips), "masker": features["masker"]}
+    for name, net in nets.items():
+        sentences = predict(net, frames, vdm)
+        predictions = {c.clip_id: s for c, s in zip(clips, sentences)}
+        scores = caption_scores(predictions, references)
+        scores.update(command_accuracy(predictions, references))
+        results[name] = scores
+    return results
+
+
+def format_table(results: dict) -> str:
+    """The results as the paper's Table II, with exact and per-slot command accuracy."""
+    names = ("CNet", "V2C")
+    lines = [f"Captioning on {results['clips']} {results['split']} clips "
+             f"(VDM masks: {results['masker']})",
+             f"{'':<10}" + "".join(f"{n:>10}" for n in names) + "   paper CNet / V2C"]
+    paper_index = {"Bleu_4": 0, "METEOR": 1, "ROUGE_L": 2, "CIDEr": 3}
+    for key in (*SCORE_NAMES, "exact", "hand", "verb", "object", "target"):
+        row = f"{key:<10}" + "".join(f"{results[m][key]:>10.3f}" for m in ("cnet", "v2c"))
+        if key in paper_index:
+            k = paper_index[key]
+            row += f"   {PAPER['cnet'][k]:.3f} / {PAPER['v2c'][k]:.3f}"
+        lines.append(row)
+    return "\n".join(lines)

@@ -1,0 +1,123 @@
+"""GNet's `v2c` subcommands: `data gnet`, `train gnet`, `eval gnet` and `detect`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import re
+
+from v2c_drake.errors import InputError
+
+WEIGHTS_DIR = pathlib.Path(__file__).resolve().parents[2] / "models" / "weights"
+
+
+def default_weights(input: str) -> pathlib.Path:
+    """The shipped weights for ``input`` ("rgbd" or "rgb"): models/weights/gnet_<input>.pt."""
+    return WEIGHTS_DIR / f"gnet_{input}.pt"
+
+
+def _check_input(value: str) -> str:
+    if value not in ("rgbd", "rgb"):
+        raise InputError(f"--input {value!r}: allowed rgbd, rgb")
+    return value
+
+
+def _parse_shard(text: str | None) -> tuple[int, int]:
+    if text is None:
+        return 0, 1
+    m = re.fullmatch(r"(\d+)/(\d+)", text)
+    if not m or int(m[2]) < 1 or int(m[1]) >= int(m[2]):
+        raise InputError(f"--shard {text!r}: expected i/n with 0 <= i < n, e.g. 0/2")
+    return int(m[1]), int(m[2])
+
+
+def _data(args: argparse.Namespace) -> None:
+    from v2c_drake.synth.gnet_scenes import generate_dataset
+
+    shard = _parse_shard(args.shard)
+    if args.images < 1:
+        raise InputError(f"--images must be >= 1, got {args.images}")
+    rendered, skipped = generate_dataset(args.out, args.images, args.seed, shard)
+    print(f"Wrote {rendered} images to {args.out} (skipped {skipped} already complete; "
+          f"shard {shard[0]}/{shard[1]} of {args.images}, seed {args.seed})")
+
+
+def _train(args: argparse.Namespace) -> None:
+    import torch
+
+    from v2c_drake.gnet.train import TrainConfig, train
+
+    _check_input(args.input)
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed)
+    history = train(args.data, args.out, args.input, config)
+    last = history[-1]
+    print(f"Saved GNet-{args.input.upper()} to {args.out} after {last['epoch']} epochs: loss "
+          f"{last['loss_total']:.4f}, val foreground IoU {last['val_foreground_iou']:.4f}, "
+          f"{sum(h['seconds'] for h in history) / 60:.1f} min training")
+
+
+def _eval(args: argparse.Namespace) -> None:
+    from v2c_drake.data.gnet_dataset import dataset_indices
+    from v2c_drake.evaluation.gnet_eval import evaluate, format_table
+    from v2c_drake.gnet.model import GNet
+    from v2c_drake.io import write_text_atomic
+
+    _check_input(args.input)
+    dataset_indices(args.data, args.split)  # a missing set or split is reported before loading
+    weights = pathlib.Path(args.weights) if args.weights else default_weights(args.input)
+    model = GNet.load(weights)
+    result = evaluate(model, args.data, args.split)
+    print(format_table(result))
+    write_text_atomic(args.json, json.dumps(result, indent=2) + "\n")
+    print(f"Wrote {args.json}")
+
+
+def _detect(args: argparse.Namespace) -> None:
+    from v2c_drake.gnet.draw import detect_and_draw
+
+    _check_input(args.input)
+    weights = pathlib.Path(args.weights) if args.weights else default_weights(args.input)
+    grasps = detect_and_draw(args.source, args.out, weights)
+    for g in grasps:
+        print(f"  {g.label:<14} score {g.score:.2f}  centre ({g.x:6.1f}, {g.y:6.1f}) px  "
+              f"theta {g.theta:+.2f} rad  {g.width:5.1f} x {g.height:5.1f} px")
+    print(f"Found {len(grasps)} objects; wrote {args.out}")
+
+
+def add_commands(data, train, evaluate, commands) -> None:
+    """Adds `data gnet`, `train gnet`, `eval gnet` and `detect` to the `v2c` parser."""
+    p = data.add_parser("gnet", help="synthetic RGBD table scenes with labels for GNet")
+    p.add_argument("--out", required=True, help="directory to write (resumes if it exists)")
+    p.add_argument("--images", type=int, required=True, help="number of images in the set")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--shard", help="i/n: render only images i, i+n, i+2n, ... (same files as one run)")
+    p.set_defaults(func=_data)
+
+    p = train.add_parser("gnet", help="train GNet (SegNet + classifier) on a `v2c data gnet` set")
+    p.add_argument("--data", required=True, help="data set directory")
+    p.add_argument("--out", required=True, help="weights file to write (checkpoint: OUT.ckpt)")
+    p.add_argument("--input", default="rgbd", help="rgbd (default) or rgb")
+    p.add_argument("--epochs", type=int, default=6)
+    p.add_argument("--batch-size", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
+    p.set_defaults(func=_train)
+
+    p = evaluate.add_parser("gnet", help="foreground IoU, class and rectangle accuracy of GNet")
+    p.add_argument("--data", required=True, help="data set directory")
+    p.add_argument("--weights", help="GNet weights (default: models/weights/gnet_<input>.pt)")
+    p.add_argument("--input", default="rgbd", help="which shipped weights when --weights is left out")
+    p.add_argument("--split", default="test", help="test (default) or all")
+    p.add_argument("--json", required=True, help="metrics file to write")
+    p.set_defaults(func=_eval)
+
+    p = commands.add_parser("detect", help="draw GNet's grasp rectangles and labels on an image")
+    p.add_argument("source", help="scenario YAML (renders its robot camera) or an RGB PNG "
+                                  "(with NAME_depth.png beside it for rgbd, if present)")
+    p.add_argument("--out", required=True, help="PNG to write")
+    p.add_argument("--weights", help="GNet weights (default: models/weights/gnet_<input>.pt)")
+    p.add_argument("--input", default="rgbd", help="which shipped weights when --weights is left out")
+    p.set_defaults(func=_detect)
