@@ -19,7 +19,7 @@ $(INSTALLED): pyproject.toml
 	touch $(INSTALLED)
 
 run: install
-	$(VENV)/bin/v2c simulate $(SCENARIO) --html out/replay.html
+	$(VENV)/bin/v2c run $(SCENARIO) --json out/run.json
 
 test: install
 	$(VENV)/bin/pytest

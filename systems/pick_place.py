@@ -8,8 +8,9 @@
 The grasp detector is the scenario's ``grasp_detector`` (``!OracleGrasps {}`` or ``!GNet {...}``)
 unless ``grasp_detector`` overrides it. The task comes from a constant source (``task``), or,
 with ``task=None``, from an exported input port ``task`` (for the full demonstration pipeline).
-Exported outputs: ``planner_status`` and the station's ``ur5.state``, ``gripper.state``,
-``body_poses`` and ``contact_results``.
+Exported outputs: ``planner_status``, the detector's ``grasps``, and the station's
+``ur5.state``, ``gripper.state``, ``body_poses``, ``contact_results`` and
+``robot_camera.color_image``.
 """
 
 from __future__ import annotations
@@ -78,7 +79,9 @@ def make_pick_place_diagram(scenario: Scenario, task: Task | PickUp | None,
         source = builder.AddNamedSystem("task", ConstantValueSource(AbstractValue.Make(task)))
         builder.Connect(source.get_output_port(), planner.GetInputPort("task"))
     builder.ExportOutput(planner.GetOutputPort("status"), "planner_status")
-    for port in ("ur5.state", "gripper.state", "body_poses", "contact_results"):
+    builder.ExportOutput(detector.GetOutputPort("grasps"), "grasps")
+    for port in ("ur5.state", "gripper.state", "body_poses", "contact_results",
+                 f"{ROBOT_CAMERA}.color_image"):
         builder.ExportOutput(station.GetOutputPort(port), port)
     diagram = builder.Build()
     diagram.set_name("pick_place")

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from v2c_drake.cli import main
@@ -74,3 +75,24 @@ def test_bad_input_is_one_line_and_exit_2(argv, tmp_path, capsys):
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out.pt").exists()
+
+
+def test_gnet_masker_maps_masks_back_to_the_frame(tmp_path, monkeypatch):
+    from v2c_drake.cnet.maskers import GNetMasker
+    from v2c_drake.gnet.model import GNet, GNetConfig
+
+    GNet(GNetConfig(input="rgb")).save(tmp_path / "gnet_rgb.pt")
+    masker = GNetMasker(tmp_path / "gnet_rgb.pt")
+    seen = []
+
+    def detect(rgb, depth=None):
+        seen.append(rgb.shape)
+        return type("D", (), {"object_mask": np.ones(rgb.shape[:2], bool)})()
+
+    monkeypatch.setattr(masker.gnet, "detect", detect)
+    frame = np.zeros((240, 240, 3), np.uint8)
+    mask = masker.object_mask(frame, "first")
+    assert seen == [(360, 480, 3)]  # GNet sees the robot camera's image size and scale
+    assert mask.shape == (240, 240) and mask.dtype == bool
+    # the scaled frame is taller than 360 rows: its top and bottom rows fall outside GNet's view
+    assert mask[120].all() and not mask[0].any() and not mask[-1].any()

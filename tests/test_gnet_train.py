@@ -2,6 +2,7 @@
 tiny synthetic set: the loss falls, a run resumes from its checkpoint, eval writes its keys."""
 
 import json
+import math
 
 import pytest
 import torch
@@ -73,3 +74,19 @@ def test_eval_writes_the_metrics(runs, data, tmp_path, capsys):
     assert 0.0 <= result["foreground_iou"] <= 1.0 and result["images"] == 4
     assert "foreground IoU" in capsys.readouterr().out
     assert result == evaluate(GNet.load(out / "full.pt"), data, "all", progress=False)
+
+
+def test_symmetric_objects_accept_equivalent_closing_directions():
+    from v2c_drake.evaluation.gnet_eval import truth_matches
+    from v2c_drake.gnet.grasp import Grasp
+
+    block = Grasp(100, 100, 0.2, 30, 29)  # square, fills its rectangle
+    disk = Grasp(100, 100, 0.2, 40, 40)  # round: fills ~79%
+    stick = Grasp(100, 100, 0.2, 40, 20)
+    turned = lambda g, a, **kw: Grasp(g.x, g.y, g.theta + a, kw.get("w", g.width), kw.get("h", g.height))
+    assert truth_matches(turned(block, math.pi / 2), block, pixels=870)
+    assert not truth_matches(turned(block, math.pi / 2), block, pixels=870, symmetric=False)
+    assert not truth_matches(turned(block, math.pi / 4), block, pixels=870)
+    assert truth_matches(turned(disk, math.pi / 4), disk, pixels=1257)
+    assert not truth_matches(turned(stick, math.pi / 2), stick, pixels=800)
+    assert not truth_matches(Grasp(160, 100, 0.2, 30, 29), block, pixels=870)  # elsewhere

@@ -7,6 +7,7 @@ stderr with exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import pathlib
 import sys
@@ -38,6 +39,32 @@ def _simulate(args: argparse.Namespace) -> None:
     print(f"Replay: {result.html}")
     if args.video:
         print(f"Robot camera video ({result.frames} frames): {args.video}")
+
+
+def _run(args: argparse.Namespace) -> None:
+    from pydrake.geometry import Meshcat
+
+    from v2c_drake.imitation import run_scenario, write_report
+    from v2c_drake.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if not scenario.demonstrations:
+        raise InputError(f"{args.scenario}: demonstrations: the scenario has none to imitate")
+    stem = pathlib.Path(args.scenario).stem
+    html = args.html or str(pathlib.Path("out") / f"{stem}_run.html")
+    sheet = args.sheet or str(pathlib.Path("out") / f"{stem}_sheet.png")
+    meshcat = None
+    if args.meshcat:
+        meshcat = Meshcat()
+        print(f"Meshcat is live at {meshcat.web_url()}")
+    report = run_scenario(scenario, args.scenario, html=html, sheet=sheet, meshcat=meshcat)
+    verdict = "SUCCESS" if report.success else "FAILURE"
+    print(f"{verdict}: {report.reason} ({report.wall_s:.1f} s wall, "
+          f"{report.simulated_s:.1f} s simulated)")
+    print(f"Replay: {report.html}\nContact sheet: {report.sheet}")
+    if args.json:
+        write_report(args.json, report)
+        print(f"Wrote {args.json}")
 
 
 def _diagram(args: argparse.Namespace) -> None:
@@ -94,6 +121,15 @@ def make_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--video", help="also write the robot camera's frames to this .mp4")
     simulate.set_defaults(func=_simulate)
 
+    run = commands.add_parser("run", help="watch the scenario's demonstrations, caption them and "
+                                          "have the robot imitate them")
+    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("--json", help="write the report here")
+    run.add_argument("--html", help="replay page to write (default: out/<scenario>_run.html)")
+    run.add_argument("--sheet", help="contact sheet PNG (default: out/<scenario>_sheet.png)")
+    run.add_argument("--meshcat", action="store_true", help="serve live Meshcat on localhost")
+    run.set_defaults(func=_run)
+
     diagram = commands.add_parser("diagram", help="write the system diagram of a scenario")
     diagram.add_argument("scenario", help="scenario YAML file")
     diagram.add_argument("--out", required=True, help="FILE.svg or FILE.dot")
@@ -115,11 +151,17 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Modules that add each capability's subcommands with ``add_commands(data, train, evaluate,
+# commands)``: the grasp trials, GNet (data, train, eval, detect), captioning (data, train,
+# eval, caption) and the imitation trials.
+CAPABILITY_COMMANDS = ("v2c_drake.evaluation.grasp_commands", "v2c_drake.gnet.cli",
+                       "v2c_drake.cnet.cli", "v2c_drake.evaluation.task_commands")
+
+
 def _add_capability_commands(data, train, evaluate, commands) -> None:
     """The subcommands of the data, train and eval groups, and the capabilities' own commands."""
-    from v2c_drake.evaluation.grasp_commands import add_commands as add_grasp_commands; add_grasp_commands(data, train, evaluate, commands)  # noqa: E702
-    from v2c_drake.cnet.cli import add_commands as add_caption_commands; add_caption_commands(data, train, evaluate, commands)  # noqa: E702
-    from v2c_drake.gnet.cli import add_commands as add_gnet_commands; add_gnet_commands(data, train, evaluate, commands)  # noqa: E702
+    for module in CAPABILITY_COMMANDS:
+        importlib.import_module(module).add_commands(data, train, evaluate, commands)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -86,7 +86,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     encoder = train.add_parser("encoder", help="pre-train the frame encoder on demo frames")
     encoder.add_argument("--data", required=True, help="data set folder (v2c data demos)")
     encoder.add_argument("--out", default=DEFAULT_ENCODER, help="weights file")
-    encoder.add_argument("--epochs", type=_positive, default=4)
+    encoder.add_argument("--epochs", type=_positive, default=8)
     encoder.add_argument("--seed", type=int, default=0)
     encoder.add_argument("--masker", choices=("auto", "gnet", "ground_truth"), default="auto",
                          help=_MASKER_HELP)

@@ -3,10 +3,11 @@
 Three steps, each resumable:
 
 1. ``train_encoder``: pre-trains the project's ``FrameEncoder`` on the training split's frames
-   and VDMs, multi-label with ``ENCODER_HEADS`` (53 outputs): for a frame, which of the 17
-   categories are on the table and which hand (right/left) is in view; for a VDM, which
-   category moved and onto/into which category. Frames and VDMs supervise only their own
-   outputs (masked BCE). Written to ``models/weights/frame_encoder.pt``.
+   and VDMs with the heads of ``ENCODER_HEADS`` (56 outputs): for a frame, which of the 17
+   categories are on the table (multi-label) and which hand is in view (none/right/left); for a
+   VDM, which category moved and onto/into which (softmax, "none" for wait). Frames and VDMs
+   supervise only their own heads (``encoder_loss``). Written to
+   ``models/weights/frame_encoder.pt``.
 2. ``extract_features``: F(I_t) of the 30 uniformly sampled frames and F(V) of every clip, by
    the frozen encoder, cached once in ``DIR/features_<masker>.pt`` (with the encoder's digest;
    a different encoder recomputes it).
@@ -44,13 +45,15 @@ WEIGHTS_DIR = REPO_ROOT / "models" / "weights"
 DEFAULT_ENCODER = WEIGHTS_DIR / "frame_encoder.pt"
 DEFAULT_WEIGHTS = {"cnet": WEIGHTS_DIR / "cnet.pt", "v2c": WEIGHTS_DIR / "v2c.pt"}
 K = labels.NUM_CLASSES
-# the pre-training head's outputs: [visible categories | hand in view | moved | target]
-ENCODER_HEADS = {"visible": (0, K), "hand": (K, K + 2), "moved": (K + 2, 2 * K + 2),
-                 "target": (2 * K + 2, 3 * K + 2)}
+# the pre-training head's outputs: visible categories (17, multi-label); softmax heads: hand in
+# view (none, righthand, lefthand), moved category and target category (0 none, else class index)
+ENCODER_HEADS = {"visible": (0, K), "hand": (K, K + 3), "moved": (K + 3, 2 * K + 4),
+                 "target": (2 * K + 4, 3 * K + 5)}
+IGNORE = -100
 # slim widths: pre-training and feature extraction must fit a shared 2-core CPU
 ENCODER_CONFIG = EncoderConfig(input_size=80, widths=(8, 16, 32, 64), feature_dim=512,
-                               num_classes=3 * K + 2)
-FRAMES_PER_CLIP = 2  # frames per training clip in encoder pre-training (and its VDM 4 times)
+                               num_classes=3 * K + 5)
+FRAMES_PER_CLIP = 3  # frames per training clip in encoder pre-training (and its VDM 4 times)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -117,43 +120,52 @@ def _digest(path: pathlib.Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
-def _frame_targets(record: dict, frame_index: int) -> np.ndarray:
-    y = np.zeros(ENCODER_CONFIG.num_classes, np.float32)
+def _frame_targets(record: dict, frame_index: int) -> tuple[np.ndarray, list[int]]:
+    visible = np.zeros(K, np.float32)
     for obj in record["objects"]:
-        y[labels.category(obj["category"]).class_index - 1] = 1
-    if record["hand_visible"][frame_index]:
-        y[ENCODER_HEADS["hand"][0] + HANDS.index(record["hand"])] = 1
-    return y
+        visible[labels.category(obj["category"]).class_index - 1] = 1
+    hand = 1 + HANDS.index(record["hand"]) if record["hand_visible"][frame_index] else 0
+    return visible, [hand, IGNORE, IGNORE]
 
 
-def _vdm_targets(command: str) -> np.ndarray:
-    y = np.zeros(ENCODER_CONFIG.num_classes, np.float32)
+def _vdm_targets(command: str) -> tuple[np.ndarray, list[int]]:
     c = parse(command)
-    if c.obj is not None:
-        y[ENCODER_HEADS["moved"][0] + labels.category(c.obj).class_index - 1] = 1
-        y[ENCODER_HEADS["target"][0] + labels.category(c.target).class_index - 1] = 1
-    return y
+    moved = labels.category(c.obj).class_index if c.obj else 0
+    target = labels.category(c.target).class_index if c.target else 0
+    return np.full(K, np.nan, np.float32), [IGNORE, moved, target]
 
 
-def _loss_masks() -> tuple[torch.Tensor, torch.Tensor]:
-    frame = torch.zeros(ENCODER_CONFIG.num_classes)
-    frame[:ENCODER_HEADS["hand"][1]] = 1
-    return frame, 1 - frame
+def encoder_loss(logits: torch.Tensor, visible: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
+    """Pre-training loss of head outputs (B, 56): BCE of ``visible`` (B, 17; NaN rows are not
+    frames and are skipped) plus the cross entropy of each softmax head against ``classes``
+    (B, 3) = (hand, moved, target) ids, IGNORE where a head does not apply."""
+    loss = logits.new_zeros(())
+    frames = ~torch.isnan(visible[:, 0])
+    if frames.any():
+        lo, hi = ENCODER_HEADS["visible"]
+        loss = loss + F.binary_cross_entropy_with_logits(logits[frames, lo:hi], visible[frames])
+    for j, head in enumerate(("hand", "moved", "target")):
+        lo, hi = ENCODER_HEADS[head]
+        if (classes[:, j] != IGNORE).any():
+            loss = loss + F.cross_entropy(logits[:, lo:hi], classes[:, j], ignore_index=IGNORE)
+    return loss
 
 
 def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, seed: int,
                      progress: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Images uint8 (N, 3, S, S), targets (N, 53) and loss masks (N, 53) for pre-training: per
-    clip FRAMES_PER_CLIP random frames and its VDM in 4 orientations (quarter turns, every other
-    one mirrored: they keep which object moved where)."""
+    """Images uint8 (N, 3, S, S), visible-category targets (N, 17) and head classes (N, 3) for
+    pre-training: per clip FRAMES_PER_CLIP random frames (all but one with the hand in view) and its VDM in 4 orientations (quarter
+    turns, every other one mirrored: they keep which object moved where)."""
     rng = np.random.default_rng(seed)
     size = ENCODER_CONFIG.input_size
-    frame_mask, vdm_mask = _loss_masks()
-    images, targets, masks = [], [], []
+    images, visible, classes = [], [], []
     for clip in tqdm(clips, desc="encoder samples", unit="clip", disable=not progress):
         record = clip_record(data, clip.clip_id)
         frames, _ = read_video(data / "clips" / f"{clip.clip_id}.mp4")
-        picks = rng.choice(len(frames), size=min(FRAMES_PER_CLIP, len(frames)), replace=False)
+        # mostly frames with the hand in view: they teach which hand it is
+        shown = np.flatnonzero(record["hand_visible"][:len(frames)])
+        picks = np.concatenate([rng.choice(shown, size=min(FRAMES_PER_CLIP - 1, len(shown)),
+                                           replace=False), rng.integers(len(frames), size=1)])
         first, last = (instance_masks(data, clip.clip_id) if masker_name == "ground_truth"
                        else (None, None))
         vdm = video_difference_map(*clip_colour_masks(frames[clip.first_frame],
@@ -162,14 +174,15 @@ def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, se
         vdms = np.stack([np.rot90(vdm if k % 2 == 0 else vdm[::-1], k) for k in range(4)])
         x = frames_to_tensor(np.concatenate([frames[picks], vdms]), size)  # (n, 3, S, S)
         images.append((x * 255).round().to(torch.uint8))
-        targets += [_frame_targets(record, int(i)) for i in picks] + [_vdm_targets(clip.command)] * 4
-        masks += [frame_mask] * len(picks) + [vdm_mask] * 4
-    return torch.cat(images), torch.from_numpy(np.stack(targets)), torch.stack(masks)
+        for v, c in [_frame_targets(record, int(i)) for i in picks] + [_vdm_targets(clip.command)] * 4:
+            visible.append(v)
+            classes.append(c)
+    return torch.cat(images), torch.from_numpy(np.stack(visible)), torch.tensor(classes)
 
 
 def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_ENCODER,
-                  epochs: int = 4, seed: int = 0, masker: str = "auto", batch_size: int = 64,
-                  lr: float = 2e-3, progress: bool = True) -> dict:
+                  epochs: int = 8, seed: int = 0, masker: str = "auto", batch_size: int = 32,
+                  lr: float = 3e-3, progress: bool = True) -> dict:
     """Pre-trains the frame encoder on the training split (see the module docstring); resumes
     from ``<out>.ckpt`` after an interruption. Returns a summary dict."""
     data, out = pathlib.Path(data), pathlib.Path(out)
@@ -177,7 +190,7 @@ def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_EN
     clips = load_split(data, "train")
     torch.manual_seed(seed)
     start = time.perf_counter()
-    images, targets, masks = _encoder_samples(data, clips, masker_name, seed, progress)
+    images, visible, classes = _encoder_samples(data, clips, masker_name, seed, progress)
     encoder = FrameEncoder(ENCODER_CONFIG)
     optimiser = torch.optim.AdamW(encoder.parameters(), lr=lr, weight_decay=1e-4)
     ckpt_path = out.with_name(out.name + ".ckpt")
@@ -199,9 +212,7 @@ def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_EN
         for i in range(0, len(order), batch_size):
             idx = order[i:i + batch_size]
             x = images[idx].float() / 255.0
-            logits = encoder.classify(x)
-            bce = F.binary_cross_entropy_with_logits(logits, targets[idx], reduction="none")
-            loss = (bce * masks[idx]).sum() / masks[idx].sum()
+            loss = encoder_loss(encoder.classify(x), visible[idx], classes[idx])
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()

@@ -49,8 +49,9 @@ def truth_matches(pred: Grasp, truth: Grasp, pixels: int, symmetric: bool = True
     if not symmetric or min(truth.width, truth.height) < SQUARE_ASPECT * max(truth.width, truth.height):
         return False
     if pixels < ROUND_FILL * truth.width * truth.height:  # round: any closing direction
-        turned = dataclasses.replace(truth, theta=pred.closing_angle - math.pi / 2
-                                     if truth.width >= truth.height else pred.closing_angle)
+        # Grasp.closing_angle is theta when width <= height, theta + pi/2 otherwise
+        turned = dataclasses.replace(truth, theta=pred.closing_angle if truth.width <= truth.height
+                                     else pred.closing_angle - math.pi / 2)
     else:
         turned = dataclasses.replace(truth, theta=truth.theta + math.pi / 2)
     return rectangle_matches(pred, turned)

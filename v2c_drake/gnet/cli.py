@@ -51,7 +51,8 @@ def _train(args: argparse.Namespace) -> None:
     _check_input(args.input)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed)
+    config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
+                         optimizer=args.optimizer)
     history = train(args.data, args.out, args.input, config)
     last = history[-1]
     print(f"Saved GNet-{args.input.upper()} to {args.out} after {last['epoch']} epochs: loss "
@@ -100,9 +101,11 @@ def add_commands(data, train, evaluate, commands) -> None:
     p.add_argument("--data", required=True, help="data set directory")
     p.add_argument("--out", required=True, help="weights file to write (checkpoint: OUT.ckpt)")
     p.add_argument("--input", default="rgbd", help="rgbd (default) or rgb")
-    p.add_argument("--epochs", type=int, default=6)
+    p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--batch-size", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--optimizer", default="sgd", help="sgd (the paper, default) or adam (converges in "
+                                                      "far fewer steps; the shipped weights)")
     p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
     p.set_defaults(func=_train)
 

@@ -1,10 +1,17 @@
-"""Training GNet on a `v2c data gnet` set: L = L_seg + L_cls (paper eqs. 3-5) by SGD with momentum.
+"""Training GNet on a `v2c data gnet` set: L = L_seg + L_cls (paper eqs. 3-5), by SGD with momentum
+(the paper) or Adam.
 
 Each step takes ``batch_size`` training images (the paper: 10), the pixel-wise cross entropy of
 the segmentation, and the classifier's cross entropy on the colour-mask crops of the images'
 visible objects (ground-truth instance masks; at most ``max_crops`` of them per step, drawn at
 random, which bounds the step's cost). The learning rate warms up linearly over the first
 ``warmup_steps`` and then follows a cosine to zero at the last step.
+
+``optimizer`` "sgd" is the paper's (momentum 0.9, weight decay 5e-4, peak ``lr``); "adam"
+(AdamW, peak ``adam_lr``, weight decay 1e-4) is what the shipped weights were trained with: on
+2 CPU cores only a few hundred steps fit, and there SGD was still predicting background
+everywhere after 280 steps (val foreground IoU 0.0 after 1-2 epochs of the 2000-image set, at
+lr 0.03 and 0.05) while Adam segments objects within tens of steps.
 
 The trained network labels pixels with categories (``SegNetConfig.num_classes`` 18, our
 improvement over the paper's binary mask: clusters are taken per category, so a fruit on a plate
@@ -37,11 +44,14 @@ from v2c_drake.labels import NUM_CLASSES
 
 @dataclass(frozen=True)
 class TrainConfig:
-    epochs: int = 6
+    epochs: int = 10
     batch_size: int = 10  # images per step (the paper's 10)
-    lr: float = 0.03  # peak learning rate of SGD
+    optimizer: str = "sgd"  # "sgd" (the paper) or "adam"
+    lr: float = 0.05  # peak learning rate of SGD
     momentum: float = 0.9
     weight_decay: float = 5e-4
+    adam_lr: float = 2e-3  # peak learning rate of Adam
+    adam_weight_decay: float = 1e-4
     warmup_steps: int = 20
     max_crops: int = 24  # classifier crops per step, a random subset of the batch's objects
     val_images: int = 24  # test-split images for the per-epoch foreground IoU
@@ -61,11 +71,12 @@ def checkpoint_path(out: str | pathlib.Path) -> pathlib.Path:
     return out.with_name(out.name + ".ckpt")
 
 
-def _lr(config: TrainConfig, step: int, total: int) -> float:
-    if step < config.warmup_steps:
-        return config.lr * (step + 1) / config.warmup_steps
-    progress = (step - config.warmup_steps) / max(1, total - config.warmup_steps)
-    return config.lr * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+def _lr(peak: float, warmup: int, step: int, total: int) -> float:
+    """Linear warm-up to ``peak`` over ``warmup`` steps, then a cosine to 0 at step ``total``."""
+    if step < warmup:
+        return peak * (step + 1) / warmup
+    progress = (step - warmup) / max(1, total - warmup)
+    return peak * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
 
 
 @torch.no_grad()
@@ -92,6 +103,8 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
     gnet_config = model_config(input) if gnet_config is None else gnet_config
     if config.epochs < 1 or config.batch_size < 1:
         raise InputError(f"--epochs and --batch-size must be >= 1, got {config.epochs}, {config.batch_size}")
+    if config.optimizer not in ("sgd", "adam"):
+        raise InputError(f"--optimizer {config.optimizer!r}: allowed sgd, adam")
     train_set = GNetDataset(data, gnet_config, "train", cache=True)
     try:
         val_set = GNetDataset(data, gnet_config, "test", cache=True)
@@ -99,8 +112,14 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
         val_set = train_set
     torch.manual_seed(config.seed)
     model = GNet(gnet_config)
-    optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
-                                weight_decay=config.weight_decay)
+    if config.optimizer == "sgd":
+        optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
+                                    weight_decay=config.weight_decay)
+        peak = config.lr
+    else:
+        optimizer = torch.optim.AdamW(model.parameters(), lr=config.adam_lr,
+                                      weight_decay=config.adam_weight_decay)
+        peak = config.adam_lr
     steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
     total_steps = steps_per_epoch * config.epochs
     ckpt_path = checkpoint_path(out)
@@ -129,7 +148,7 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
         for s in bar:
             step = epoch * steps_per_epoch + s
             for group in optimizer.param_groups:
-                group["lr"] = _lr(config, step, total_steps)
+                group["lr"] = _lr(peak, config.warmup_steps, step, total_steps)
             idx = order[s * config.batch_size:(s + 1) * config.batch_size].tolist()
             batch = collate([train_set[i] for i in idx])
             n = len(batch["crops"])

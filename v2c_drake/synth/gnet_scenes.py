@@ -38,7 +38,6 @@ to a single run).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import pathlib
 import re
@@ -249,13 +248,9 @@ class SceneBatch:
         instance.set_perception_properties(perception)
         plant.RegisterVisualGeometry(plant.world_body(), instance)
 
-    # ------------------------------------------------------------------------------------------
-
     def radius(self, k: int) -> float:
+        """Footprint radius (m) of pool object ``k`` at its batch's scale."""
         return labels.category(self.pool[k]).footprint_radius * float(self.scales[k])
-
-    def height(self, k: int) -> float:
-        return labels.category(self.pool[k]).height * float(self.scales[k])
 
     def arrange(self, rng: np.random.Generator) -> list[PlacedObject]:
         """A random arrangement of 3-10 pool objects (see the module docstring)."""
@@ -291,9 +286,8 @@ class SceneBatch:
                 occupied.add(on)
             if on == 0:
                 table_footprints.append((x, y, r))
+            # (a block against a block keeps its footprint circle for the objects placed later)
             placed.append(PlacedObject(cat.name, instance, k, (x, y, z), yaw, s, on))
-        # the footprint of a block placed against a block is approximated by its circle for later
-        # objects; the block pair itself is checked face to face in _touching
         return placed
 
     def _touching(self, rng, k, cat, placed, occupied, free):

@@ -1,0 +1,32 @@
+"""`v2c eval tasks`: the imitation trials (see v2c_drake.evaluation.task_trials)."""
+
+from __future__ import annotations
+
+import argparse
+
+from v2c_drake.errors import InputError
+
+
+def _eval_tasks(args: argparse.Namespace) -> None:
+    from v2c_drake.evaluation.task_trials import run_task_trials
+
+    if args.tasks < 1:
+        raise InputError(f"--tasks must be >= 1, got {args.tasks}")
+    summary = run_task_trials(args.tasks, args.seed, args.captioner, args.perception, args.json)
+    print(f"{args.captioner} + {args.perception}: {summary['successes']}/{summary['tasks']} "
+          f"imitations succeeded ({summary['success_rate']:.0%})")
+    for failure in summary["failures"]:
+        print(f"  seed {failure['seed']}: {failure['stage']}: {failure['reason']}")
+    if args.json:
+        print(f"Wrote {args.json}")
+
+
+def add_commands(data, train, evaluate, commands) -> None:
+    """Adds `v2c eval tasks`."""
+    tasks = evaluate.add_parser("tasks", help="imitation trials: demonstrate, caption, execute")
+    tasks.add_argument("--tasks", type=int, default=20, help="number of tasks (default 20)")
+    tasks.add_argument("--seed", type=int, default=0, help="task i uses seed SEED + i")
+    tasks.add_argument("--captioner", default="cnet", choices=("cnet", "v2c", "oracle"))
+    tasks.add_argument("--perception", default="gnet", choices=("gnet", "oracle"))
+    tasks.add_argument("--json", help="write the results here")
+    tasks.set_defaults(func=_eval_tasks)

@@ -1,0 +1,248 @@
+"""`v2c run`: a scenario's demonstrations watched, captioned and carried out by the UR5.
+
+For each demonstration in order: its clip (the scenario's video file, or rendered by the demo
+synthesizer from the scenario's table and the demonstrated command) plays into the captioner;
+when it ends, the sentence goes through the interpreter to the planner, which finds the grasps in
+the robot camera's image and carries the task out. Each step's diagram starts from the world as
+the step before left it. Success is judged from the final simulated state: the object rests
+on or in its target as demonstrated (``evaluation.placement``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import pathlib
+import time
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+
+from systems.imitation import make_imitation_diagram
+from systems.pick_place_planner import DONE, FAILED
+from v2c_drake.commands import Idle, PickPlace, parse
+from v2c_drake.evaluation.contact_sheet import clip_vdm, sheet_row, write_sheet
+from v2c_drake.evaluation.placement import judge_placement
+from v2c_drake.io import write_text_atomic
+from v2c_drake.scenario import REPO_ROOT, Scenario, resolve_placements
+from v2c_drake.synth import demos
+
+SETTLE_S = 1.0  # simulated time after the plan ends, before the outcome is judged
+EXECUTION_LIMIT_S = 40.0  # a plan that has not ended this long after the clip is a failure
+
+
+@dataclasses.dataclass
+class StepReport:
+    """One demonstration and what the robot made of it.
+
+    ``stage`` names where a failure happened: caption (the sentence differs from the one
+    demonstrated), interpreter (the sentence gave no task), grasp (the planner failed, or the
+    object was not carried), place (the object did not end on/in its target); None on success.
+    """
+
+    demonstrated: str
+    command: str = ""
+    task: str = ""
+    grasps: list[dict] = dataclasses.field(default_factory=list)
+    events: list[str] = dataclasses.field(default_factory=list)
+    success: bool = False
+    stage: str | None = None
+    reason: str = ""
+    sheet_row: np.ndarray | None = dataclasses.field(default=None, repr=False)  # not in the JSON
+
+
+@dataclasses.dataclass
+class RunReport:
+    scenario: str
+    steps: list[StepReport]
+    wall_s: float
+    simulated_s: float
+    html: str | None = None
+    sheet: str | None = None
+
+    @property
+    def success(self) -> bool:
+        return all(step.success for step in self.steps)
+
+    @property
+    def reason(self) -> str:
+        failed = [step for step in self.steps if not step.success]
+        return failed[0].reason if failed else "every demonstrated task was carried out"
+
+    def to_json(self) -> dict:
+        return {"command": " ; ".join(step.command for step in self.steps),
+                "success": self.success, "reason": self.reason, "wall_s": self.wall_s,
+                "simulated_s": self.simulated_s, "scenario": self.scenario, "html": self.html,
+                "contact_sheet": self.sheet,
+                "steps": [{k: v for k, v in dataclasses.asdict(s).items() if k != "sheet_row"}
+                          for s in self.steps]}
+
+
+def demo_spec_for(scenario: Scenario, index: int) -> demos.DemoSpec:
+    """The clip of the scenario's demonstration ``index``: its table, its command, the scenario's
+    demo camera, a hand and lighting drawn from ``random_seed``. The object and target are the
+    first objects of the command's categories."""
+    command = parse(scenario.demonstrations[index].command)
+    placements = tuple(resolve_placements(scenario))
+    by_category = {}
+    for placement in placements:
+        by_category.setdefault(placement.category, placement.name)
+    rng = demos.clip_rng(scenario.random_seed, index)
+    moved = target = None
+    if command.verb != "wait":
+        moved, target = by_category.get(command.obj), by_category.get(command.target)
+        if moved is None or target is None:
+            missing = command.obj if moved is None else command.target
+            raise ValueError(f"demonstration {index}: no {missing} on the table to demonstrate with")
+    return demos.DemoSpec(
+        clip_id=f"demonstration_{index}", seed=scenario.random_seed, index=index,
+        command=str(command), placements=placements, moved=moved, target=target,
+        num_frames=int(4.5 * demos.FPS) + 1, skin_rgba=tuple(demos.skin_tone(rng)),
+        X_WC=scenario.demo_camera.X_PB.GetDeterministicValue(),
+        lights=(((0.2, 0.1, -1.0 / math.sqrt(1.05)), 1.0, (1.0, 1.0, 1.0)),),
+        place_offset=(0.0, 0.0), place_yaw=0.0, hover=(0.5, 0.0))
+
+
+def demonstration_clip(scenario: Scenario, index: int
+                       ) -> tuple[np.ndarray, float, tuple[np.ndarray, np.ndarray] | None]:
+    """The clip of demonstration ``index``: (T, H, W, 3) uint8 RGB frames, their rate (fps),
+    and for a rendered clip the instance images of its first and last frame (None for a file)."""
+    video = scenario.demonstrations[index].video
+    if video:
+        path = pathlib.Path(video)
+        frames, fps = demos.read_video(path if path.exists() else REPO_ROOT / path)
+        return frames, fps, None
+    clip = demos.render_demo(demo_spec_for(scenario, index), scenario.demo_camera)
+    return clip.frames, float(demos.FPS), (clip.first_instances, clip.last_instances)
+
+
+def _categories_by_instance(scenario: Scenario) -> dict[str, str]:
+    return {p.name: p.category for p in resolve_placements(scenario)}
+
+
+def _object_poses(diagram, context, scenario: Scenario) -> dict:
+    plant = diagram.GetSubsystemByName("pick_place").GetSubsystemByName("station") \
+        .GetSubsystemByName("plant")
+    plant_context = plant.GetMyContextFromRoot(context)
+    return {name: plant.EvalBodyPoseInWorld(
+        plant_context, plant.GetBodyByName("body", plant.GetModelInstanceByName(name)))
+        for name in _categories_by_instance(scenario)}
+
+
+def _judge(task: PickPlace, scenario: Scenario, start: dict, end: dict) -> tuple[bool, str, str]:
+    """(success, stage, reason) of a finished pick-and-place, from the objects' poses."""
+    categories = _categories_by_instance(scenario)
+    objects = [n for n, c in categories.items() if c == task.obj]
+    targets = [n for n, c in categories.items() if c == task.target]
+    verdicts = [judge_placement(task.obj, end[o], task.target, end[t])
+                for o in objects for t in targets if o != t]
+    for verdict in verdicts:
+        if verdict.success:
+            return True, None, verdict.reason
+    moved = max(np.linalg.norm(end[o].translation() - start[o].translation()) for o in objects)
+    if moved < 0.02:
+        return False, "grasp", f"the {task.obj} was not picked up (moved {moved * 100:.1f} cm)"
+    return False, "place", verdicts[0].reason if verdicts else f"no {task.target} to place on"
+
+
+def run_step(scenario: Scenario, index: int, positions: np.ndarray | None,
+             meshcat: Meshcat | None, log=print) -> tuple[StepReport, np.ndarray, float]:
+    """Runs demonstration ``index`` from plant ``positions`` (None: the scenario's start).
+    Returns the report, the plant's final positions and the simulated seconds."""
+    demonstrated = scenario.demonstrations[index].command
+    report = StepReport(demonstrated=demonstrated)
+    frames, fps, instances = demonstration_clip(scenario, index)
+    log(f"[{index + 1}] demonstration: {len(frames)} frames at {fps:g} fps "
+        f"({'from ' + scenario.demonstrations[index].video if scenario.demonstrations[index].video else 'rendered'})")
+    diagram = make_imitation_diagram(scenario, frames, fps, demonstrated, meshcat=meshcat)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant = diagram.GetSubsystemByName("pick_place").GetSubsystemByName("station") \
+        .GetSubsystemByName("plant")
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    if positions is not None:
+        plant.SetPositions(plant_context, positions)
+    start = _object_poses(diagram, context, scenario)
+    simulator.Initialize()
+    clip_s = (len(frames) - 1) / fps
+    simulator.AdvanceTo(clip_s + 0.1)  # the clip plays; the captioner speaks at its end
+    report.command = diagram.GetOutputPort("sentence").Eval(context)
+    task = diagram.GetOutputPort("task").Eval(context)
+    report.task = str(task)
+    grasps = diagram.GetOutputPort("grasps").Eval(context)
+    report.grasps = [g.to_dict() for g in grasps]
+    robot_rgb = diagram.GetOutputPort("robot_camera.color_image").Eval(context).data[:, :, :3]
+    report.sheet_row = sheet_row(frames, clip_vdm(frames, instances), robot_rgb, grasps,
+                                 f"[{index + 1}] demonstrated: {demonstrated} | understood: "
+                                 f"{report.command or '(nothing)'}")
+    log(f"[{index + 1}] understood: {report.command!r} (demonstrated: {demonstrated!r})")
+    log(f"[{index + 1}] grasps: " + ", ".join(
+        f"{g['label']} at ({g['x']:.0f}, {g['y']:.0f}) px" for g in report.grasps))
+    caption_wrong = report.command != str(parse(demonstrated))
+    if isinstance(task, Idle):
+        report.stage = "caption" if caption_wrong else "interpreter"
+        report.reason = f"the robot stays idle: {task.reason}"
+        report.success = parse(demonstrated).verb == "wait" and not caption_wrong
+        if report.success:
+            report.stage, report.reason = None, "a wait was demonstrated and the robot waited"
+        log(f"[{index + 1}] {report.reason}")
+        return report, plant.GetPositions(plant_context), context.get_time()
+    log(f"[{index + 1}] task: pick the {task.obj}, put it {task.relation} the {task.target}")
+    status = diagram.GetOutputPort("planner_status").Eval(context)
+    while status.mode not in (DONE, FAILED) and context.get_time() < clip_s + EXECUTION_LIMIT_S:
+        simulator.AdvanceTo(context.get_time() + 0.5)
+        status = diagram.GetOutputPort("planner_status").Eval(context)
+    if status.plan is not None:
+        for name, t in status.plan.keyframe_times.items():
+            report.events.append(f"{name} at t = {status.start_time + t:.1f} s")
+            log(f"[{index + 1}]   {name:<10} t = {status.start_time + t:5.1f} s")
+    if status.mode != DONE:
+        report.stage = "grasp"
+        report.reason = f"planning failed: {status.reason}" if status.mode == FAILED else \
+            f"the plan did not end within {EXECUTION_LIMIT_S:.0f} s"
+        log(f"[{index + 1}] {report.reason}; the arm stayed where it was")
+        return report, plant.GetPositions(plant_context), context.get_time()
+    simulator.AdvanceTo(context.get_time() + SETTLE_S)
+    success, stage, reason = _judge(task, scenario, start, _object_poses(diagram, context, scenario))
+    report.success, report.reason = success, reason
+    report.stage = "caption" if caption_wrong and not success else stage
+    log(f"[{index + 1}] {'success' if success else 'failure'}: {reason}")
+    return report, plant.GetPositions(plant_context), context.get_time()
+
+
+def run_scenario(scenario: Scenario, name: str, html: str | None = None, sheet: str | None = None,
+                 meshcat: Meshcat | None = None, log=print) -> RunReport:
+    """Every demonstration of ``scenario`` in turn (stopping at the first that fails); writes
+    the Meshcat replay to ``html`` and the contact sheet PNG to ``sheet``."""
+    if not scenario.demonstrations:
+        raise ValueError(f"{name}: the scenario has no demonstrations to imitate")
+    if meshcat is None and html is not None:
+        meshcat = Meshcat()
+    wall_start = time.perf_counter()
+    steps, positions, simulated = [], None, 0.0
+    if meshcat is not None:
+        meshcat.StartRecording(set_visualizations_while_recording=False)
+    for index in range(len(scenario.demonstrations)):
+        step, positions, step_s = run_step(scenario, index, positions, meshcat, log)
+        steps.append(step)
+        simulated += step_s
+        if not step.success:
+            break
+    report = RunReport(scenario=name, steps=steps, wall_s=time.perf_counter() - wall_start,
+                       simulated_s=simulated)
+    if meshcat is not None and html is not None:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        write_text_atomic(html, meshcat.StaticHtml())
+        report.html = html
+    if sheet is not None:
+        write_sheet(sheet, [step.sheet_row for step in steps])
+        report.sheet = sheet
+    return report
+
+
+def write_report(path: str, report: RunReport) -> None:
+    write_text_atomic(path, json.dumps(report.to_json(), indent=2) + "\n")
+
