@@ -1,0 +1,63 @@
+"""The whole diagram: a demonstration watched, captioned and carried out (oracle blocks), and a
+demonstration the robot must not act on."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from v2c_drake import cli
+from systems.station import make_station, ur5_default_state
+from v2c_drake.imitation import demonstration_clip, run_scenario, run_step
+from v2c_drake.scenario import DemonstrationConfig, REPO_ROOT, load_scenario
+from v2c_drake.simulation import write_video
+
+
+@pytest.fixture(scope="module")
+def stack_blocks():
+    return load_scenario(REPO_ROOT / "scenarios" / "stack_blocks.yaml")
+
+
+def test_oracle_run_of_stack_blocks_stacks_the_red_block_on_the_blue(stack_blocks, tmp_path, capsys):
+    out = tmp_path / "run.json"
+    sheet, html = tmp_path / "sheet.png", tmp_path / "run.html"
+    assert cli.main(["run", str(REPO_ROOT / "scenarios" / "stack_blocks.yaml"), "--json", str(out),
+                     "--sheet", str(sheet), "--html", str(html)]) == 0
+    report = json.loads(out.read_text())
+    assert report["success"] is True, report["reason"]
+    assert report["command"] == "righthand stack red_block on blue_block"
+    step = report["steps"][0]
+    assert {g["label"] for g in step["grasps"]} >= {"red_block", "blue_block"}
+    assert [e.split()[0] for e in step["events"]][:2] == ["pre_grasp", "grasp"]
+    assert sheet.stat().st_size > 10_000 and "<html" in html.read_text()[:500]
+    printed = capsys.readouterr().out
+    assert "understood: 'righthand stack red_block on blue_block'" in printed
+    assert "SUCCESS" in printed
+
+
+def test_a_wait_demonstration_leaves_the_arm_where_it_is(stack_blocks):
+    scenario = dataclasses.replace(stack_blocks,
+                                   demonstrations=[DemonstrationConfig(command="lefthand wait")])
+    report = run_scenario(scenario, "wait", log=lambda *_: None)
+    step = report.steps[0]
+    assert step.success and step.stage is None and "waited" in step.reason
+    assert step.events == []  # no keyframe was ever executed
+
+
+def test_an_object_the_robot_cannot_see_gives_idle_and_no_motion(stack_blocks, tmp_path):
+    # The person's video shows the red block stacked on the blue one; the robot's table has no
+    # blue block, so the robot must stay where it is and say why.
+    frames, fps, _ = demonstration_clip(stack_blocks, 0)
+    video = tmp_path / "demo.mp4"
+    write_video(str(video), list(frames), fps)
+    scenario = dataclasses.replace(
+        stack_blocks, objects=[o for o in stack_blocks.objects if o.category != "blue_block"],
+        demonstrations=[DemonstrationConfig(command=stack_blocks.demonstrations[0].command,
+                                            video=str(video))])
+    step, positions, _ = run_step(scenario, 0, None, None, log=lambda *_: None)
+    assert not step.success and step.stage == "interpreter"
+    assert "the target blue_block is not on the table" in step.reason
+    station = make_station(scenario)
+    home = ur5_default_state(station)[:6]
+    np.testing.assert_allclose(positions[:6], home, atol=1e-3)
