@@ -7,7 +7,7 @@ directives:
     file: package://v2c_drake_models/station.dmd.yaml
 objects:
 - {category: apple, xy: [0.45, 0.18], yaw_deg: 0}
-- {category: red_cup, xy: [0.60, -0.15], yaw_deg: 0}
+- {category: blue_cup, xy: [0.60, -0.15], yaw_deg: 0}
 - {category: lemon, xy: [0.40, -0.10], yaw_deg: 30}
 - {category: green_plate, xy: [0.62, 0.14], yaw_deg: 0}
 - {category: blue_block, xy: [0.35, 0.05], yaw_deg: 15}
@@ -39,7 +39,7 @@ demo_camera:
     translation: [0.52, 0.0, 0.95]
     rotation: !Rpy {deg: [180, 0, -90]}
 demonstrations:
-- command: righthand put apple into red_cup
+- command: righthand put apple into blue_cup
 - command: lefthand place lemon on green_plate
 grasp_detector: !OracleGrasps {}
 captioner: !OracleCaption {}

@@ -15,12 +15,14 @@ from v2c_drake.synth.demos import read_video
 class DemoVideoSource(LeafSystem):
     """Holds all frames of a clip, uint8 (T, H, W, 3) RGB, played at ``fps``.
 
-    Outputs ``frame`` (ImageRgba8U): frame ``floor(t * fps)`` at time t (s), the last one after
-    the clip; ``clip_done`` (AbstractValue bool): True from the time the last frame is shown,
-    t >= (T - 1) / fps.
+    The clip starts at ``start_time`` (s; later demonstrations of a multi-step run start where
+    the previous step ended). Outputs ``frame`` (ImageRgba8U): frame ``floor((t - start_time) *
+    fps)`` at time t (s), the first before the clip, the last after it; ``clip_done``
+    (AbstractValue bool): True from the time the last frame is shown,
+    t - start_time >= (T - 1) / fps.
     """
 
-    def __init__(self, frames: np.ndarray, fps: float):
+    def __init__(self, frames: np.ndarray, fps: float, start_time: float = 0.0):
         super().__init__()
         frames = np.asarray(frames)
         if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8 or not len(frames):
@@ -29,6 +31,7 @@ class DemoVideoSource(LeafSystem):
         if fps <= 0:
             raise ValueError(f"fps must be > 0, got {fps}")
         self.fps = float(fps)
+        self.start_time = float(start_time)
         self._images = []
         for f in frames:
             image = ImageRgba8U(f.shape[1], f.shape[0])
@@ -56,10 +59,12 @@ class DemoVideoSource(LeafSystem):
         return (self.num_frames - 1) / self.fps
 
     def frame_index(self, time: float) -> int:
-        return min(int(np.floor(time * self.fps + 1e-6)), self.num_frames - 1)
+        index = int(np.floor((time - self.start_time) * self.fps + 1e-6))
+        return min(max(index, 0), self.num_frames - 1)
 
     def _calc_frame(self, context, output) -> None:
         output.set_value(self._images[self.frame_index(context.get_time())])
 
     def _calc_done(self, context, output) -> None:
-        output.set_value(context.get_time() * self.fps + 1e-6 >= self.num_frames - 1)
+        elapsed = context.get_time() - self.start_time
+        output.set_value(elapsed * self.fps + 1e-6 >= self.num_frames - 1)

@@ -47,11 +47,12 @@ def add_captioner(builder: DiagramBuilder, scenario: Scenario, source: DemoVideo
 
 
 def make_imitation_diagram(scenario: Scenario, frames: np.ndarray, fps: float, command: str,
-                           meshcat: Meshcat | None = None) -> Diagram:
-    """The demonstration clip ``frames`` (uint8 (T, H, W, 3) at ``fps``) captioned and carried
-    out by the robot of ``scenario``; see the module docstring."""
+                           meshcat: Meshcat | None = None, start_time: float = 0.0) -> Diagram:
+    """The demonstration clip ``frames`` (uint8 (T, H, W, 3) at ``fps``, starting at
+    ``start_time`` s) captioned and carried out by the robot of ``scenario``; see the module
+    docstring."""
     builder = DiagramBuilder()
-    source = builder.AddNamedSystem("demo_video", DemoVideoSource(frames, fps))
+    source = builder.AddNamedSystem("demo_video", DemoVideoSource(frames, fps, start_time))
     captioner = add_captioner(builder, scenario, source, command)
     interpreter = builder.AddNamedSystem("command_interpreter", CommandInterpreter())
     pick_place = builder.AddNamedSystem("pick_place",

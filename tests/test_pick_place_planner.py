@@ -94,7 +94,7 @@ def test_oracle_stack_puts_the_block_on_the_target(base, ready_q):
         scenario, PickPlace("red_block", "on", "blue_block"), ready_q)
     simulator.AdvanceTo(0.01)
     status = diagram.GetOutputPort("planner_status").Eval(simulator.get_context())
-    assert list(status.plan.keyframe_times)[-4:] == ["transport", "place", "release", "retreat"]
+    assert list(status.plan.keyframe_times)[-5:] == ["transport", "place", "release", "retreat", "home"]
     simulator.AdvanceTo(status.start_time + status.plan.duration + 0.3)
     assert diagram.GetOutputPort("planner_status").Eval(simulator.get_context()).mode == DONE
 

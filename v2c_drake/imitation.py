@@ -148,17 +148,21 @@ def _judge(task: PickPlace, scenario: Scenario, start: dict, end: dict) -> tuple
 
 
 def run_step(scenario: Scenario, index: int, positions: np.ndarray | None,
-             meshcat: Meshcat | None, log=print) -> tuple[StepReport, np.ndarray, float]:
-    """Runs demonstration ``index`` from plant ``positions`` (None: the scenario's start).
-    Returns the report, the plant's final positions and the simulated seconds."""
+             meshcat: Meshcat | None, log=print, start_time: float = 0.0
+             ) -> tuple[StepReport, np.ndarray, float]:
+    """Runs demonstration ``index`` from plant ``positions`` (None: the scenario's start) and
+    simulated time ``start_time`` (s; so that one Meshcat recording holds every step).
+    Returns the report, the plant's final positions and the simulated time it ended at."""
     demonstrated = scenario.demonstrations[index].command
     report = StepReport(demonstrated=demonstrated)
     frames, fps, instances = demonstration_clip(scenario, index)
     log(f"[{index + 1}] demonstration: {len(frames)} frames at {fps:g} fps "
         f"({'from ' + scenario.demonstrations[index].video if scenario.demonstrations[index].video else 'rendered'})")
-    diagram = make_imitation_diagram(scenario, frames, fps, demonstrated, meshcat=meshcat)
+    diagram = make_imitation_diagram(scenario, frames, fps, demonstrated, meshcat=meshcat,
+                                     start_time=start_time)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
+    context.SetTime(start_time)
     plant = diagram.GetSubsystemByName("pick_place").GetSubsystemByName("station") \
         .GetSubsystemByName("plant")
     plant_context = plant.GetMyMutableContextFromRoot(context)
@@ -166,8 +170,8 @@ def run_step(scenario: Scenario, index: int, positions: np.ndarray | None,
         plant.SetPositions(plant_context, positions)
     start = _object_poses(diagram, context, scenario)
     simulator.Initialize()
-    clip_s = (len(frames) - 1) / fps
-    simulator.AdvanceTo(clip_s + 0.1)  # the clip plays; the captioner speaks at its end
+    clip_end = start_time + (len(frames) - 1) / fps
+    simulator.AdvanceTo(clip_end + 0.1)  # the clip plays; the captioner speaks at its end
     report.command = diagram.GetOutputPort("sentence").Eval(context)
     task = diagram.GetOutputPort("task").Eval(context)
     report.task = str(task)
@@ -191,7 +195,7 @@ def run_step(scenario: Scenario, index: int, positions: np.ndarray | None,
         return report, plant.GetPositions(plant_context), context.get_time()
     log(f"[{index + 1}] task: pick the {task.obj}, put it {task.relation} the {task.target}")
     status = diagram.GetOutputPort("planner_status").Eval(context)
-    while status.mode not in (DONE, FAILED) and context.get_time() < clip_s + EXECUTION_LIMIT_S:
+    while status.mode not in (DONE, FAILED) and context.get_time() < clip_end + EXECUTION_LIMIT_S:
         simulator.AdvanceTo(context.get_time() + 0.5)
         status = diagram.GetOutputPort("planner_status").Eval(context)
     if status.plan is not None:
@@ -225,9 +229,9 @@ def run_scenario(scenario: Scenario, name: str, html: str | None = None, sheet: 
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
     for index in range(len(scenario.demonstrations)):
-        step, positions, step_s = run_step(scenario, index, positions, meshcat, log)
+        step, positions, simulated = run_step(scenario, index, positions, meshcat, log,
+                                              start_time=simulated)
         steps.append(step)
-        simulated += step_s
         if not step.success:
             break
     report = RunReport(scenario=name, steps=steps, wall_s=time.perf_counter() - wall_start,

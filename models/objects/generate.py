@@ -10,7 +10,7 @@ labels.py; the visual diffuse colour is the category's colour.
 
 Contact is plain point contact between primitives (friction 0.8). To make that robust, flat
 faces that carry an object rest on small hidden spheres rather than on a single box- or
-cylinder-pair contact point: blocks have eight corner spheres (the box itself is inset by 0.5 mm),
+cylinder-pair contact point: blocks have eight 6 mm corner spheres (the box itself is inset by 0.5 mm),
 fruits have four support spheres tangent to the table under them (so round fruit does not roll
 away) and collide as spheres (one for apple and orange, a chain of three for the elongated kiwi and
 lemon; their visuals are ellipsoids), plates and cups stand on eight support spheres (their base is raised by 0.5 mm).
@@ -36,6 +36,7 @@ from v2c_drake.labels import CATEGORIES, Category  # noqa: E402
 MU = 0.8
 INSET = 0.0005  # how far a supporting face sits behind its contact spheres
 BUMP = 0.002  # radius of the hidden contact spheres
+BLOCK_BUMP = 0.006  # radius of a block's corner spheres
 
 # Plates: a disk base and a rim of boxes, total height = labels height (0.02).
 PLATE_BASE = 0.008
@@ -153,11 +154,13 @@ def design(cat: Category):
         s = h
         cube = Part("box", (s, s, s), (0, 0, s / 2))
         b = s - 2 * INSET
+        # Corner spheres of BLOCK_BUMP radius: their centres stay well outside a block below
+        # even when a dropped block lands a few mm into it, so stacks do not sink.
         corners = [
-            Part("sphere", (BUMP,), (sx * (s / 2 - BUMP), sy * (s / 2 - BUMP), z))
+            Part("sphere", (BLOCK_BUMP,), (sx * (s / 2 - BLOCK_BUMP), sy * (s / 2 - BLOCK_BUMP), z))
             for sx in (-1, 1)
             for sy in (-1, 1)
-            for z in (BUMP, s - BUMP)
+            for z in (BLOCK_BUMP, s - BLOCK_BUMP)
         ]
         return [(cube, cat.mass)], [cube], [Part("box", (b, b, b), (0, 0, s / 2))] + corners
     if cat.kind == "fruit":

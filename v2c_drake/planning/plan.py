@@ -4,7 +4,8 @@ A pick is the keyframes ``pre_grasp`` (above the object, jaws open), ``grasp`` (
 pose), ``close`` (jaws closed, arm still) and ``lift`` (straight up). A pick-and-place goes on
 with ``transport`` (above the target), ``place`` (on a block: on its top; on a plate: at its
 centre; into a cup: just above its rim, over the opening), ``release`` (jaws open, arm still) and
-``retreat`` (straight up). The robot's tasks: ``commands.PickPlace`` runs all of them,
+``retreat`` (straight up), then ``home`` (back to the joint angles it started from, clearing the
+robot camera's view). The robot's tasks: ``commands.PickPlace`` runs all of them,
 ``PickUp`` (the grasp trials' task) stops after ``lift`` and holds the object there.
 
 Every keyframe is solved with ``ArmIk`` seeded from the one before; its pose has the gripper
@@ -66,7 +67,7 @@ class PlanConfig:
     lift_height: float = 0.16  # the lift raises the tcp this much above the grasp
     transport_height: float = 0.22  # the tcp's least height above a target's top in transport
     # The held object's bottom this far above the target's top at place, by the target's kind.
-    place_clearance: tuple[tuple[str, float], ...] = (("block", 0.006), ("plate", 0.008),
+    place_clearance: tuple[tuple[str, float], ...] = (("block", 0.015), ("plate", 0.008),
                                                       ("cup", 0.015))
     retreat_height: float = 0.12  # the tcp rises this much after releasing
     move_s: float = 0.6  # least duration of any motion
@@ -158,9 +159,11 @@ def check_path(ik: ArmIk, plan: ArmPlan, dt: float) -> None:
 
 
 def plan_keyframes(ik: ArmIk, q_start: np.ndarray, keyframes: list[Keyframe],
-                   config: PlanConfig = PlanConfig()) -> ArmPlan:
+                   config: PlanConfig = PlanConfig(), return_home: bool = False) -> ArmPlan:
     """The timed, checked plan through ``keyframes`` from ``q_start`` (6, rad), trying the
-    grasp's two symmetric yaws (see the module docstring)."""
+    grasp's two symmetric yaws (see the module docstring). With ``return_home`` the plan ends
+    with a joint-space move back to ``q_start`` (keyframe ``home``), jaws open, which leaves the
+    robot camera's view clear for the next task."""
     q_start = np.asarray(q_start, dtype=float)[:6]
     options = [keyframes, _turned(keyframes)]
     firsts = [ik.solve(k[0].X_WG, q_start) for k in options]
@@ -172,9 +175,13 @@ def plan_keyframes(ik: ArmIk, q_start: np.ndarray, keyframes: list[Keyframe],
     for i in order:
         try:
             qs = solve_keyframes(ik, q_start, options[i])
-            plan = time_keyframes(q_start, [k.name for k in options[i]], qs,
-                                  [k.opening for k in options[i]],
-                                  [k.min_duration for k in options[i]], ik.velocity_limits,
+            names = [k.name for k in options[i]]
+            openings = [k.opening for k in options[i]]
+            durations = [k.min_duration for k in options[i]]
+            if return_home:
+                qs, names = qs + [q_start], names + ["home"]
+                openings, durations = openings + [openings[-1]], durations + [config.move_s]
+            plan = time_keyframes(q_start, names, qs, openings, durations, ik.velocity_limits,
                                   config.speed_fraction)
             check_path(ik, plan, config.path_check_dt)
             return plan
@@ -212,4 +219,4 @@ def plan_task(ik: ArmIk, task: PickPlace | PickUp, grasps: list[Grasp], depth_im
             raise PlanningFailure(str(error), "place") from None
         keyframes += place_keyframes(grasp, target_xy, target_top,
                                      labels.category(task.target).kind, config)
-    return plan_keyframes(ik, q_start, keyframes, config)
+    return plan_keyframes(ik, q_start, keyframes, config, return_home=isinstance(task, PickPlace))

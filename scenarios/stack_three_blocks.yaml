@@ -1,0 +1,49 @@
+# Stacking three blocks: two demonstrations in order (red on blue, then green on red), which the
+# robot performs in turn.
+# Positions are metres in the world frame (origin at the robot's base on the table, +x across it).
+random_seed: 0
+simulation_duration: 5.0
+directives:
+- add_directives:
+    file: package://v2c_drake_models/station.dmd.yaml
+objects:
+- {category: red_block, xy: [0.45, 0.16], yaw_deg: 20}
+- {category: blue_block, xy: [0.58, -0.14], yaw_deg: -10}
+- {category: green_block, xy: [0.62, 0.10], yaw_deg: 40}
+- {category: yellow_block, xy: [0.40, -0.05], yaw_deg: 5}
+cameras:
+  robot_camera:
+    width: 480
+    height: 360
+    focal: !FovDegrees {y: 45}
+    z_near: 0.1
+    z_far: 2.0
+    fps: 10
+    rgb: true
+    depth: true
+    label: true
+    background: {rgba: [0.55, 0.6, 0.65, 1.0]}
+    X_PB:
+      base_frame: world
+      translation: [0.52, 0.0, 0.85]
+      rotation: !Rpy {deg: [180, 0, -90]}
+demo_camera:
+  width: 240
+  height: 240
+  focal: !FovDegrees {y: 50}
+  z_near: 0.1
+  z_far: 2.5
+  fps: 15
+  X_PB:
+    base_frame: world
+    translation: [0.52, 0.0, 0.95]
+    rotation: !Rpy {deg: [180, 0, -90]}
+demonstrations:
+- command: righthand stack red_block on blue_block
+- command: lefthand stack green_block on red_block
+grasp_detector: !OracleGrasps {}
+captioner: !OracleCaption {}
+visualization:
+  publish_proximity: false
+  publish_contacts: false
+  publish_inertia: false
