@@ -61,3 +61,14 @@ def test_an_object_the_robot_cannot_see_gives_idle_and_no_motion(stack_blocks, t
     station = make_station(scenario)
     home = ur5_default_state(station)[:6]
     np.testing.assert_allclose(positions[:6], home, atol=1e-3)
+
+
+def test_two_demonstrations_in_order_build_a_three_block_tower():
+    scenario = load_scenario(REPO_ROOT / "scenarios" / "stack_three_blocks.yaml")
+    report = run_scenario(scenario, "stack_three_blocks", log=lambda *_: None)
+    assert [step.success for step in report.steps] == [True, True], report.reason
+    assert report.steps[1].command == "lefthand stack green_block on red_block"
+    # The second step began where the first ended: the camera saw the red block on the blue one.
+    red = next(g for g in report.steps[1].grasps if g["label"] == "red_block")
+    blue = next(g for g in report.steps[0].grasps if g["label"] == "blue_block")
+    assert abs(red["x"] - blue["x"]) < 15 and abs(red["y"] - blue["y"]) < 15
