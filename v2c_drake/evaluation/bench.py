@@ -60,6 +60,23 @@ def cnet_clip_ms() -> float:
     return measure()
 
 
+def run_wall_s() -> float:
+    """Wall-clock seconds of one whole `v2c run` of the default scenario, as a user runs it: a
+    new process that renders the demonstration, captions it, finds the grasps, carries the task
+    out, judges it and writes the replay and contact sheet."""
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "v2c_drake.cli", "run", str(DEFAULT_SCENARIO),
+                        "--html", f"{out}/run.html", "--sheet", f"{out}/sheet.png"],
+                       check=True, capture_output=True)
+        return time.perf_counter() - start
+
+
 METRICS: dict[str, collections.abc.Callable[[], float]] = {
     "sim_rtf": sim_rtf,
     "gnet_ms": gnet_ms,
@@ -69,6 +86,7 @@ METRICS: dict[str, collections.abc.Callable[[], float]] = {
     "ik_ms_median": _planning("ik_ms_median"),
     "plan_ms": _planning("plan_ms"),
     "pick_rtf": _planning("pick_rtf"),
+    "run_wall_s": run_wall_s,
 }
 
 
