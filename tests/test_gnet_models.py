@@ -178,7 +178,8 @@ def test_detect_after_training(trained):
 
 def test_detect_at_full_size_and_per_category():
     torch.manual_seed(0)
-    model = GNet(GNetConfig(input="rgb", segnet=SegNetConfig(in_channels=3, num_classes=18), resolution=(96, 128)))
+    model = GNet(GNetConfig(input="rgb", segnet=SegNetConfig(in_channels=3, num_classes=18), resolution=(96, 128),
+                            split_by_category=True))
     rgb = np.random.default_rng(0).integers(0, 255, (192, 256, 3), dtype=np.uint8)
     det = model.detect(rgb)  # untrained: any clusters at all, but they come back at full size
     assert det.object_mask.shape == (192, 256)

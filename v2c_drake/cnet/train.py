@@ -234,20 +234,24 @@ def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_EN
 
 
 def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path = DEFAULT_ENCODER,
-                     masker: str = "auto", progress: bool = True) -> dict:
-    """{"clip_ids", "frames" (N, 30, D) float32, "vdm" (N, D) float32} for every clip of the
-    data set, cached in ``DIR/features_<masker>.pt`` (recomputed if the encoder changed)."""
+                     masker: str = "auto", progress: bool = True, split: str = "all") -> dict:
+    """{"clip_ids", "frames" (N, 30, D) float32, "vdm" (N, D) float32, "masker"} for the clips of
+    ``split``, cached in ``DIR/features_<masker>.pt``: a cache made by the same encoder that
+    holds every clip asked for is reused, anything else is recomputed."""
     data, encoder_path = pathlib.Path(data), pathlib.Path(encoder_path)
     masker_name = resolve_masker_name(masker)
     encoder = load_encoder(encoder_path)
     digest = _digest(encoder_path)
     cache = data / f"features_{masker_name}.pt"
-    clips = load_split(data, "all")
+    clips = load_split(data, split)
     ids = [c.clip_id for c in clips]
     if cache.is_file():
         cached = torch.load(cache, map_location="cpu", weights_only=True)
-        if cached["encoder"] == digest and cached["clip_ids"] == ids:
-            return {k: (v.float() if torch.is_tensor(v) else v) for k, v in cached.items()}
+        where = {cid: i for i, cid in enumerate(cached["clip_ids"])}
+        if cached["encoder"] == digest and all(cid in where for cid in ids):
+            rows = torch.tensor([where[cid] for cid in ids])
+            return {"clip_ids": ids, "masker": masker_name,
+                    "frames": cached["frames"][rows].float(), "vdm": cached["vdm"][rows].float()}
     extractor = encoder.extractor()
     frames_out, vdm_out = [], []
     for clip in tqdm(clips, desc=f"features ({masker_name} masks)", unit="clip", disable=not progress):
@@ -258,7 +262,8 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
     features = {"encoder": digest, "masker": masker_name, "clip_ids": ids,
                 "frames": torch.stack(frames_out), "vdm": torch.stack(vdm_out)}
     _save_torch(features, cache)
-    return {k: (v.float() if torch.is_tensor(v) else v) for k, v in features.items()}
+    return {"clip_ids": ids, "masker": masker_name, "frames": features["frames"].float(),
+            "vdm": features["vdm"].float()}
 
 
 def ensure_encoder(data: pathlib.Path, encoder_path: pathlib.Path, masker: str, seed: int,

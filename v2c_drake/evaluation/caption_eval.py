@@ -28,7 +28,7 @@ def evaluate_captions(data: str | pathlib.Path, split: str = "test",
     scores, ``exact``, per-slot accuracies and ``parsed``."""
     clips = load_split(data, split)
     nets = {"cnet": CNet.load(cnet_weights), "v2c": CNet.load(v2c_weights)}
-    features = extract_features(data, encoder_weights, masker, progress)
+    features = extract_features(data, encoder_weights, masker, progress, split=split)
     index = {cid: i for i, cid in enumerate(features["clip_ids"])}
     rows = torch.tensor([index[c.clip_id] for c in clips])
     frames, vdm = features["frames"][rows], features["vdm"][rows]

@@ -13,8 +13,15 @@ Units and conventions a caller must know:
   noise threshold is the paper's 200 pixels scaled by full image area relative to 360x480.
 - ``num_classes`` 2 (the paper): the mask is object / background, clusters are 8-connected regions
   of it. 18 (ours): per-pixel category (0 = background, class index = position in
-  ``CATEGORY_NAMES`` + 1), clusters are taken per category so touching objects stay apart. In both
-  cases the grasp's label and score come from the classifier (softmax probability).
+  ``CATEGORY_NAMES`` + 1), trained per category; clusters are the binary mask's regions too
+  unless ``split_by_category``, which takes them per category so touching objects stay apart
+  (that needs an accurate category map: with the shipped, briefly trained weights it splits
+  single blocks into pieces, so it is off by default). In all cases the grasp's label and score
+  come from the classifier (softmax probability).
+- The object mask is where the probability of "background" is under 1/2 (for 2 classes, the
+  argmax); with 18 classes each object pixel then takes its most likely category. (A plain
+  argmax over 18 classes leaves pixels whose object probability is split among categories as
+  background: on our held-out images that halved the foreground IoU of a briefly trained net.)
 """
 
 from __future__ import annotations
@@ -49,6 +56,8 @@ class GNetConfig:
     classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
     resolution: tuple[int, int] = (180, 240)  # (H, W) the network runs at; images are resized
     # from their full size (360x480) and the masks resized back
+    split_by_category: bool = False  # with 18 classes: cluster each category's pixels apart
+    # (touching objects stay apart) instead of the binary mask's clusters (the paper)
 
     def __post_init__(self):
         if self.input not in INPUT_CHANNELS:
@@ -60,6 +69,8 @@ class GNetConfig:
             raise ValueError(f"input {self.input!r} needs segnet.in_channels {channels}, got {self.segnet.in_channels}")
         if self.segnet.num_classes not in (2, NUM_CLASSES + 1):
             raise ValueError(f"segnet.num_classes must be 2 or {NUM_CLASSES + 1}, got {self.segnet.num_classes}")
+        if self.split_by_category and self.segnet.num_classes != NUM_CLASSES + 1:
+            raise ValueError(f"split_by_category needs segnet.num_classes {NUM_CLASSES + 1}")
         if self.classifier.num_classes != NUM_CLASSES:
             raise ValueError(f"classifier.num_classes must be {NUM_CLASSES}, got {self.classifier.num_classes}")
         object.__setattr__(self, "resolution", tuple(int(v) for v in self.resolution))
@@ -78,6 +89,7 @@ class GNetConfig:
             segnet=SegNetConfig(**tuples(d["segnet"])),
             classifier=ClassifierConfig(**tuples(d["classifier"])),
             resolution=tuple(d["resolution"]),
+            split_by_category=bool(d.get("split_by_category", False)),
         )
 
 
@@ -200,10 +212,12 @@ class GNet(nn.Module):
             x = self.preprocess(rgb, depth)[None]  # (1, C, h, w)
             logits = self.segnet(x)  # (1, K, h, w)
             logits = F.interpolate(logits, size=(H, W), mode="bilinear", align_corners=False)
-            pred = logits[0].max(0).indices.numpy()  # (H, W) class per pixel (argmax(0) is 20x slower on CPU)
-            object_mask = pred > 0
+            probs = logits[0].softmax(0)  # (K, H, W)
+            object_mask = (probs[0] < 0.5).numpy()  # P(some object) > 1/2: the binary mask
             min_px = scaled_min_cluster_pixels(H, W)
-            if self.config.per_category:
+            if self.config.split_by_category:
+                # each object pixel gets its most likely category (max(0) is 20x faster than argmax)
+                pred = np.where(object_mask, probs[1:].max(0).indices.numpy() + 1, 0)
                 clusters = find_clusters_by_label(pred, min_px)
             else:
                 clusters = find_clusters(object_mask, min_px)

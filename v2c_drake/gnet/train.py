@@ -81,13 +81,13 @@ def _lr(peak: float, warmup: int, step: int, total: int) -> float:
 
 @torch.no_grad()
 def quick_foreground_iou(model: GNet, data: GNetDataset, count: int) -> float:
-    """Foreground IoU (any object vs background) over the first ``count`` items of ``data``, at
-    the network's resolution."""
+    """Foreground IoU (any object vs background, object where P(background) < 1/2, as
+    ``GNet.detect``) over the first ``count`` items of ``data``, at the network's resolution."""
     model.eval()
     inter = union = 0
     for i in range(min(count, len(data))):
         item = data[i]
-        pred = model.segnet(item["image"][None])[0].max(0).indices > 0
+        pred = model.segnet(item["image"][None])[0].softmax(0)[0] < 0.5  # as GNet.detect
         truth = item["seg_target"] > 0
         inter += int((pred & truth).sum())
         union += int((pred | truth).sum())
