@@ -39,8 +39,10 @@ demo_camera:
     rotation: !Rpy {deg: [180, 0, -90]}
 demonstrations:
 - command: righthand stack red_block on blue_block
-grasp_detector: !OracleGrasps {}
-captioner: !OracleCaption {}
+# The learned perception blocks (models/weights/); !OracleGrasps {} and !OracleCaption {} swap in
+# the ground truth.
+grasp_detector: !GNet {}
+captioner: !CNet {}
 visualization:
   publish_proximity: false
   publish_contacts: false

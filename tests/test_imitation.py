@@ -10,20 +10,26 @@ import pytest
 from v2c_drake import cli
 from systems.station import make_station, ur5_default_state
 from v2c_drake.imitation import demonstration_clip, run_scenario, run_step
-from v2c_drake.scenario import DemonstrationConfig, REPO_ROOT, load_scenario
+from v2c_drake.scenario import (REPO_ROOT, DemonstrationConfig, OracleCaption, OracleGrasps,
+                                load_scenario)
 from v2c_drake.simulation import write_video
 
 
 @pytest.fixture(scope="module")
 def stack_blocks():
-    return load_scenario(REPO_ROOT / "scenarios" / "stack_blocks.yaml")
+    """The default scenario with oracle perception (its own file names the learned blocks)."""
+    return dataclasses.replace(load_scenario(REPO_ROOT / "scenarios" / "stack_blocks.yaml"),
+                               grasp_detector=OracleGrasps(), captioner=OracleCaption())
 
 
-def test_oracle_run_of_stack_blocks_stacks_the_red_block_on_the_blue(stack_blocks, tmp_path, capsys):
+def test_oracle_run_of_stack_blocks_stacks_the_red_block_on_the_blue(tmp_path, capsys):
+    text = (REPO_ROOT / "scenarios" / "stack_blocks.yaml").read_text()
+    oracle = tmp_path / "stack_blocks_oracle.yaml"
+    oracle.write_text(text.replace("!GNet {}", "!OracleGrasps {}").replace("!CNet {}", "!OracleCaption {}"))
     out = tmp_path / "run.json"
     sheet, html = tmp_path / "sheet.png", tmp_path / "run.html"
-    assert cli.main(["run", str(REPO_ROOT / "scenarios" / "stack_blocks.yaml"), "--json", str(out),
-                     "--sheet", str(sheet), "--html", str(html)]) == 0
+    assert cli.main(["run", str(oracle), "--json", str(out), "--sheet", str(sheet),
+                     "--html", str(html)]) == 0
     report = json.loads(out.read_text())
     assert report["success"] is True, report["reason"]
     assert report["command"] == "righthand stack red_block on blue_block"
@@ -72,3 +78,17 @@ def test_two_demonstrations_in_order_build_a_three_block_tower():
     red = next(g for g in report.steps[1].grasps if g["label"] == "red_block")
     blue = next(g for g in report.steps[0].grasps if g["label"] == "blue_block")
     assert abs(red["x"] - blue["x"]) < 15 and abs(red["y"] - blue["y"]) < 15
+
+
+def test_learned_blocks_run_of_the_default_scenario_completes_and_reports(tmp_path):
+    """GNet-RGBD and CNet, as `make run` uses them: the run ends and says what happened."""
+    scenario = load_scenario(REPO_ROOT / "scenarios" / "stack_blocks.yaml")
+    assert type(scenario.grasp_detector).__name__ == "GNet"
+    assert type(scenario.captioner).__name__ == "CNet"
+    report = run_scenario(scenario, "stack_blocks", sheet=str(tmp_path / "sheet.png"),
+                          log=lambda *_: None)
+    step = report.steps[0]
+    assert step.command  # CNet said something once the clip ended
+    assert step.grasps and all(g["label"] for g in step.grasps)  # GNet found labelled objects
+    assert report.success or step.stage in ("caption", "interpreter", "grasp", "place")
+    assert report.reason and (tmp_path / "sheet.png").is_file()

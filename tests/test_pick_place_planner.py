@@ -17,6 +17,7 @@ from v2c_drake.planning.grasp_pose import top_down_rotation
 from v2c_drake.planning.ik import ArmIk
 from v2c_drake.planning.plan import PickUp
 from v2c_drake.scenario import DEFAULT_SCENARIO, ObjectConfig, load_scenario
+from v2c_drake.scenario import OracleGrasps as OracleGraspsConfig
 
 HOLD_S = 0.5  # shorter than the trials' 3 s, to keep the suite fast
 
@@ -37,7 +38,7 @@ def ready_q(base):
 
 
 def start(scenario, task, q0=None):
-    diagram = make_pick_place_diagram(scenario, task)
+    diagram = make_pick_place_diagram(scenario, task, grasp_detector=OracleGraspsConfig())
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     plant = diagram.GetSubsystemByName("station").GetSubsystemByName("plant")

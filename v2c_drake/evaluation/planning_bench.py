@@ -16,7 +16,7 @@ from v2c_drake.evaluation.grasp_trials import trial_scenario
 from v2c_drake.planning.grasp_pose import CameraModel
 from v2c_drake.planning.ik import ArmIk
 from v2c_drake.planning.plan import PickUp, plan_task
-from v2c_drake.scenario import DEFAULT_SCENARIO, load_scenario
+from v2c_drake.scenario import DEFAULT_SCENARIO, OracleGrasps, load_scenario
 
 TASK = PickPlace("red_block", "on", "blue_block")
 
@@ -24,7 +24,7 @@ TASK = PickPlace("red_block", "on", "blue_block")
 def _perceive():
     """The default scenario's IK, camera, oracle grasps, depth image and home joint angles."""
     scenario = load_scenario(DEFAULT_SCENARIO)
-    diagram = make_pick_place_diagram(scenario, TASK)
+    diagram = make_pick_place_diagram(scenario, TASK, grasp_detector=OracleGrasps())
     context = diagram.CreateDefaultContext()
     oracle = diagram.GetSubsystemByName("oracle_grasps")
     station = diagram.GetSubsystemByName("station")
@@ -68,7 +68,8 @@ def ik_ms_median(repeats: int = 5) -> float:
 def pick_rtf() -> float:
     """Real-time factor of simulating a grasp trial's pick (red_block, seed 0: plan, approach,
     close, lift) with the oracle grasps, the diagram built beforehand."""
-    diagram = make_pick_place_diagram(trial_scenario("red_block", 0), PickUp("red_block"))
+    diagram = make_pick_place_diagram(trial_scenario("red_block", 0), PickUp("red_block"),
+                                      grasp_detector=OracleGrasps())
     simulator = Simulator(diagram)
     simulator.Initialize()
     start = time.perf_counter()
