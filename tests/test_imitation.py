@@ -12,7 +12,7 @@ from systems.station import make_station, ur5_default_state
 from v2c_drake.imitation import demonstration_clip, run_scenario, run_step
 from v2c_drake.scenario import (REPO_ROOT, DemonstrationConfig, OracleCaption, OracleGrasps,
                                 load_scenario)
-from v2c_drake.simulation import write_video
+from v2c_drake.video import write_video
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +56,7 @@ def test_an_object_the_robot_cannot_see_gives_idle_and_no_motion(stack_blocks, t
     # blue block, so the robot must stay where it is and say why.
     frames, fps, _ = demonstration_clip(stack_blocks, 0)
     video = tmp_path / "demo.mp4"
-    write_video(str(video), list(frames), fps)
+    write_video(video, frames, fps)
     scenario = dataclasses.replace(
         stack_blocks, objects=[o for o in stack_blocks.objects if o.category != "blue_block"],
         demonstrations=[DemonstrationConfig(command=stack_blocks.demonstrations[0].command,

@@ -14,8 +14,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from systems.camera_recorder import CameraRecorder
 from systems.station import make_station, ur5_default_state
-from v2c_drake.io import atomic_path, write_text_atomic
+from v2c_drake.io import write_text_atomic
 from v2c_drake.scenario import Scenario, resolve_placements
+from v2c_drake.video import write_video
 
 ROBOT_CAMERA = "robot_camera"
 
@@ -117,19 +118,5 @@ def simulate(scenario: Scenario, duration: float | None = None, html: str | None
         frames = recorder.frames(recorder.GetMyContextFromRoot(context))
         result.frames = len(frames)
         if video is not None:
-            write_video(video, [frame.rgb for frame in frames], fps=1.0 / recorder.period)
+            write_video(video, np.stack([frame.rgb for frame in frames]), fps=1.0 / recorder.period)
     return result
-
-
-def write_video(path: str, frames: list[np.ndarray], fps: float) -> None:
-    """Writes RGB uint8 frames (H, W, 3) as an mp4 (OpenCV), atomically."""
-    import cv2
-
-    if not frames:
-        raise ValueError("no frames to write")
-    height, width = frames[0].shape[:2]
-    with atomic_path(path) as tmp:
-        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
-        for frame in frames:
-            writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-        writer.release()
