@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +28,7 @@ import torch.nn.functional as F
 
 from v2c_drake.commands import BOS_ID, EOC_ID, PAD_ID, VOCAB, VOCABULARY, Vocabulary
 from v2c_drake.errors import InputError
+from v2c_drake.io import atomic_path
 
 TRAIN_HINT = "train one with `v2c train cnet --data DIR --model cnet|v2c --out FILE`"
 
@@ -252,19 +252,8 @@ def save(model: CNet, path: str | os.PathLike) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     checkpoint = {"config": dataclasses.asdict(model.config),
                   "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}}
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(checkpoint, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with atomic_path(path) as tmp:
+        torch.save(checkpoint, tmp)
 
 
 def load(path: str | os.PathLike) -> CNet:

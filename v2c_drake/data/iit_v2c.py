@@ -18,11 +18,11 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
 from v2c_drake.errors import InputError
+from v2c_drake.io import write_bytes_atomic
 
 _DIGITS = re.compile(r"[0-9]+")
 
@@ -123,19 +123,7 @@ def write_annotations(path: str | os.PathLike, clips: Iterable[Clip]) -> None:
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
         raise InputError(f"{path}: directory {directory} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_bytes_atomic(path, data)
 
 
 def _check_clip(c: Clip) -> None:
