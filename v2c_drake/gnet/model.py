@@ -38,6 +38,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from v2c_drake.errors import InputError
+from v2c_drake.io import atomic_path
 from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
 from v2c_drake.gnet.colour_mask import classifier_input, colour_mask
 from v2c_drake.gnet.grasp import Grasp, find_clusters, find_clusters_by_label, scaled_min_cluster_pixels
@@ -239,14 +240,8 @@ class GNet(nn.Module):
 
     def save(self, path: str | os.PathLike) -> None:
         """Write {"config": asdict(config), "state_dict": ...} to ``path`` atomically."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        try:
+        with atomic_path(path) as tmp:
             torch.save({"config": asdict(self.config), "state_dict": self.state_dict()}, tmp)
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> GNet:
