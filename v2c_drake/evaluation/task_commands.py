@@ -12,7 +12,8 @@ def _eval_tasks(args: argparse.Namespace) -> None:
 
     if args.tasks < 1:
         raise InputError(f"--tasks must be >= 1, got {args.tasks}")
-    summary = run_task_trials(args.tasks, args.seed, args.captioner, args.perception, args.json)
+    summary = run_task_trials(args.tasks, args.seed, args.captioner, args.perception, args.json,
+                              args.input)
     print(f"{args.captioner} + {args.perception}: {summary['successes']}/{summary['tasks']} "
           f"imitations succeeded ({summary['success_rate']:.0%})")
     for failure in summary["failures"]:
@@ -28,5 +29,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     tasks.add_argument("--seed", type=int, default=0, help="task i uses seed SEED + i")
     tasks.add_argument("--captioner", default="cnet", choices=("cnet", "v2c", "oracle"))
     tasks.add_argument("--perception", default="gnet", choices=("gnet", "oracle"))
+    tasks.add_argument("--input", default="rgbd", choices=("rgbd", "rgb"),
+                       help="GNet's input images (default rgbd)")
     tasks.add_argument("--json", help="write the results here")
     tasks.set_defaults(func=_eval_tasks)

@@ -26,7 +26,13 @@ from v2c_drake.scenario import (DEFAULT_SCENARIO, CNet, DemonstrationConfig, GNe
 REGION = PlacementRegion(x=[0.36, 0.66], y=[-0.26, 0.26])
 MIN_COLOUR_DISTANCE = 0.25  # object and target must differ in colour for the VDM to see the move
 CAPTIONERS = {"cnet": CNet, "v2c": V2C, "oracle": OracleCaption}
-PERCEPTION = {"gnet": GNet, "oracle": OracleGrasps}
+
+
+def grasp_detector(perception: str, input_kind: str = "rgbd"):
+    """The grasp detector block for ``--perception gnet|oracle`` and ``--input rgbd|rgb``."""
+    if perception == "oracle":
+        return OracleGrasps()
+    return GNet(weights=f"models/weights/gnet_{input_kind}.pt", input=input_kind)
 
 
 def _distinct_colours(a: str, b: str) -> bool:
@@ -35,7 +41,7 @@ def _distinct_colours(a: str, b: str) -> bool:
 
 
 def task_scenario(seed: int, captioner: str = "oracle", perception: str = "oracle",
-                  base: Scenario | None = None) -> Scenario:
+                  base: Scenario | None = None, input_kind: str = "rgbd") -> Scenario:
     """The table and demonstration of task ``seed`` (see the module docstring)."""
     base = base or load_scenario(DEFAULT_SCENARIO)
     rng = np.random.default_rng([seed, 17])
@@ -56,17 +62,17 @@ def task_scenario(seed: int, captioner: str = "oracle", perception: str = "oracl
     return dataclasses.replace(base, random_seed=seed, objects=objects,
                                demonstrations=[DemonstrationConfig(command=str(command))],
                                captioner=CAPTIONERS[captioner](),
-                               grasp_detector=PERCEPTION[perception]())
+                               grasp_detector=grasp_detector(perception, input_kind))
 
 
 def run_task_trials(tasks: int, seed: int, captioner: str, perception: str,
-                    json_path: str | None) -> dict:
+                    json_path: str | None, input_kind: str = "rgbd") -> dict:
     """Runs ``tasks`` imitation tasks with seeds ``seed .. seed + tasks - 1``; returns (and
     writes) {"tasks", "successes", "success_rate", "failures": [{"seed", "stage", "reason"}]}."""
     base = load_scenario(DEFAULT_SCENARIO)
     failures, successes = [], 0
     for task_seed in tqdm(range(seed, seed + tasks), desc=f"tasks ({captioner} + {perception})"):
-        scenario = task_scenario(task_seed, captioner, perception, base)
+        scenario = task_scenario(task_seed, captioner, perception, base, input_kind)
         report = run_scenario(scenario, f"task {task_seed}", log=lambda *_: None)
         step = report.steps[0]
         if report.success:
@@ -76,6 +82,7 @@ def run_task_trials(tasks: int, seed: int, captioner: str, perception: str,
                              "demonstrated": step.demonstrated, "understood": step.command})
     summary = {"tasks": tasks, "successes": successes, "success_rate": successes / tasks,
                "captioner": captioner, "perception": perception, "seed": seed,
+               "input": input_kind if perception == "gnet" else None,
                "failures": failures}
     if json_path:
         write_text_atomic(json_path, json.dumps(summary, indent=2) + "\n")
