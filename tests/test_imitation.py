@@ -81,7 +81,8 @@ def test_two_demonstrations_in_order_build_a_three_block_tower():
 
 
 def test_learned_blocks_run_of_the_default_scenario_completes_and_reports(tmp_path):
-    """GNet-RGBD and CNet, as `make run` uses them: the run ends and says what happened."""
+    """The learned blocks (GNet and CNet), as `make run` uses them: the run ends and says what
+    happened."""
     scenario = load_scenario(REPO_ROOT / "scenarios" / "stack_blocks.yaml")
     assert type(scenario.grasp_detector).__name__ == "GNet"
     assert type(scenario.captioner).__name__ == "CNet"
