@@ -99,6 +99,18 @@ def _save_torch(obj, path: pathlib.Path) -> None:
         torch.save(obj, tmp)
 
 
+def resume(ckpt_path: pathlib.Path, model: torch.nn.Module,
+           optimiser: torch.optim.Optimizer) -> tuple[int, list[float]]:
+    """Restores ``model`` and ``optimiser`` from an interrupted run's checkpoint, if there is one;
+    returns the epochs done and their losses ((0, []) for a fresh start)."""
+    if not ckpt_path.is_file():
+        return 0, []
+    ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+    model.load_state_dict(ckpt["model"])
+    optimiser.load_state_dict(ckpt["optimiser"])
+    return ckpt["epoch"], list(ckpt["losses"])
+
+
 def load_encoder(path: str | pathlib.Path = DEFAULT_ENCODER) -> FrameEncoder:
     """The pre-trained frame encoder at ``path``, in eval mode; InputError if missing or bad."""
     path = pathlib.Path(path)
@@ -194,12 +206,7 @@ def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_EN
     encoder = FrameEncoder(ENCODER_CONFIG)
     optimiser = torch.optim.AdamW(encoder.parameters(), lr=lr, weight_decay=1e-4)
     ckpt_path = out.with_name(out.name + ".ckpt")
-    epoch0, losses = 0, []
-    if ckpt_path.is_file():
-        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
-        encoder.load_state_dict(ckpt["model"])
-        optimiser.load_state_dict(ckpt["optimiser"])
-        epoch0, losses = ckpt["epoch"], list(ckpt["losses"])
+    epoch0, losses = resume(ckpt_path, encoder, optimiser)
     steps_per_epoch = (len(images) + batch_size - 1) // batch_size
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, lr, total_steps=epochs * steps_per_epoch)
     for _ in range(epoch0 * steps_per_epoch):
@@ -302,12 +309,7 @@ def train_caption_model(data: str | pathlib.Path, model: str, out: str | pathlib
     net = CNet(config)
     optimiser = torch.optim.Adam(net.parameters(), lr=lr)
     ckpt_path = out.with_name(out.name + ".ckpt")
-    epoch0, losses = 0, []
-    if ckpt_path.is_file():
-        ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
-        net.load_state_dict(ckpt["model"])
-        optimiser.load_state_dict(ckpt["optimiser"])
-        epoch0, losses = ckpt["epoch"], list(ckpt["losses"])
+    epoch0, losses = resume(ckpt_path, net, optimiser)
     bar = tqdm(range(epoch0, epochs), desc=model, unit="epoch", disable=not progress)
     for epoch in bar:
         net.train()
