@@ -39,9 +39,9 @@ demo_camera:
     rotation: !Rpy {deg: [180, 0, -90]}
 demonstrations:
 - command: righthand stack red_block on blue_block
-# The learned perception blocks (models/weights/): GNet-RGB, whose weights grasp best (README), and
-# CNet; !GNet {} is GNet-RGBD; !OracleGrasps {} and !OracleCaption {} swap in the ground truth.
-grasp_detector: !GNet {weights: models/weights/gnet_rgb.pt, input: rgb}
+# The learned perception blocks (models/weights/): GNet-RGBD and CNet; !OracleGrasps {} and
+# !OracleCaption {} swap in the ground truth.
+grasp_detector: !GNet {}
 captioner: !CNet {}
 visualization:
   publish_proximity: false

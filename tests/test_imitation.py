@@ -23,9 +23,11 @@ def stack_blocks():
 
 
 def test_oracle_run_of_stack_blocks_stacks_the_red_block_on_the_blue(tmp_path, capsys):
-    text = (REPO_ROOT / "scenarios" / "stack_blocks.yaml").read_text()
+    lines = (REPO_ROOT / "scenarios" / "stack_blocks.yaml").read_text().splitlines()
     oracle = tmp_path / "stack_blocks_oracle.yaml"
-    oracle.write_text(text.replace("!GNet {}", "!OracleGrasps {}").replace("!CNet {}", "!OracleCaption {}"))
+    oracle.write_text("\n".join(
+        "grasp_detector: !OracleGrasps {}" if line.startswith("grasp_detector:") else
+        "captioner: !OracleCaption {}" if line.startswith("captioner:") else line for line in lines))
     out = tmp_path / "run.json"
     sheet, html = tmp_path / "sheet.png", tmp_path / "run.html"
     assert cli.main(["run", str(oracle), "--json", str(out), "--sheet", str(sheet),
