@@ -9,6 +9,9 @@ from __future__ import annotations
 import dataclasses
 
 BACKGROUND = 0
+# The surfaces inside a support, from the models (models/objects/generate.py builds them so):
+PLATE_BASE_HEIGHT = 0.008  # top of a plate's base disk, inside its rim (m)
+CUP_FLOOR_HEIGHT = 0.010  # top of a cup's floor (m)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +44,13 @@ class Category:
     def relation(self) -> str | None:
         """The relation an object placed on this one has to it, or None if nothing can be."""
         return {"block": "on", "plate": "on", "cup": "into"}.get(self.kind)
+
+    @property
+    def support_height(self) -> float | None:
+        """Height (m) above this object's base of the surface that something placed on or into
+        it rests on: a block's top, a plate's base, a cup's floor; None for fruit."""
+        return {"block": self.height, "plate": PLATE_BASE_HEIGHT,
+                "cup": CUP_FLOOR_HEIGHT}.get(self.kind)
 
     @property
     def class_index(self) -> int:

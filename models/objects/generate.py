@@ -31,7 +31,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
-from v2c_drake.labels import CATEGORIES, Category  # noqa: E402
+from v2c_drake.labels import CATEGORIES, CUP_FLOOR_HEIGHT, PLATE_BASE_HEIGHT, Category  # noqa: E402
 
 MU = 0.8
 INSET = 0.0005  # how far a supporting face sits behind its contact spheres
@@ -39,11 +39,11 @@ BUMP = 0.002  # radius of the hidden contact spheres
 BLOCK_BUMP = 0.006  # radius of a block's corner spheres
 
 # Plates: a disk base and a rim of boxes, total height = labels height (0.02).
-PLATE_BASE = 0.008
+PLATE_BASE = PLATE_BASE_HEIGHT
 PLATE_RIM_T = 0.007
 PLATE_RIM_N = 16
 # Cups: a floor and a wall of thin boxes, outer radius = footprint radius, height = labels height.
-CUP_FLOOR = 0.01
+CUP_FLOOR = CUP_FLOOR_HEIGHT
 CUP_WALL_T = 0.005
 CUP_WALL_N = 16
 CUP_FLOOR_MASS_FRACTION = 0.8

@@ -17,10 +17,8 @@ from v2c_drake import labels
 
 HEIGHT_TOLERANCE = 0.015  # how far the object's base may be from the support surface (m)
 MAX_TILT = math.radians(20)  # a support knocked over further than this no longer counts
-# Inner dimensions of the supports, from the models (generate.py): plate rim and cup wall.
-PLATE_BASE_TOP = 0.008
+# How far inside a support's footprint its rim (plate) or wall (cup) stands, from the models.
 PLATE_RIM_INSET = 0.009
-CUP_FLOOR_TOP = 0.010
 CUP_WALL_INSET = 0.006
 
 
@@ -48,9 +46,9 @@ def judge_placement(obj: str, X_WO: RigidTransform, target: str, X_WT: RigidTran
     horizontal = float(np.hypot(p_TO[0], p_TO[1]))
     height = float(p_TO[2])
     if target_category.kind == "block":
-        top, reach = target_category.height, target_category.footprint_radius
+        top, reach = target_category.support_height, target_category.footprint_radius
     elif target_category.kind == "plate":
-        top, reach = PLATE_BASE_TOP, target_category.footprint_radius - PLATE_RIM_INSET
+        top, reach = target_category.support_height, target_category.footprint_radius - PLATE_RIM_INSET
     elif target_category.kind == "cup":
         inner = target_category.footprint_radius - CUP_WALL_INSET
         if horizontal > inner or height > target_category.height:

@@ -65,8 +65,6 @@ REGION = PlacementRegion(x=[0.30, 0.75], y=[-0.35, 0.35], yaw_deg=[-180.0, 180.0
 MIN_COLOUR_DISTANCE = 0.25  # max-channel distance of object and target colours (linear RGB)
 ENTRY_Y = 0.80  # |world y| (m) of the palm where the hand enters and leaves, out of view
 TABLE_URL = "package://v2c_drake_models/table/table.sdf"
-# height (m) of the surface an object rests on once placed on/into each target kind
-_REST_HEIGHT = {"block": labels.category("red_block").height, "plate": 0.008, "cup": 0.010}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -216,7 +214,7 @@ def demo_keyframes(spec: DemoSpec, hand: Hand) -> tuple[list[_Key], RigidTransfo
     X_WP_grasp = _palm_pose(p_grasp, yaw)
     X_WO0 = RigidTransform(RotationMatrix.MakeZRotation(obj.yaw), p_obj)
     X_PO = X_WP_grasp.inverse() @ X_WO0
-    rest = _REST_HEIGHT[labels.category(target.category).kind]
+    rest = labels.category(target.category).support_height
     p_obj1 = np.array([target.x + spec.place_offset[0], target.y + spec.place_offset[1], rest])
     X_WO1 = RigidTransform(RotationMatrix.MakeZRotation(obj.yaw + spec.place_yaw), p_obj1)
     X_WP_place = X_WO1 @ X_PO.inverse()
