@@ -12,7 +12,7 @@ from v2c_drake.cnet.encoder import (
     EncoderConfig, FeatureExtractor, FrameEncoder, TorchvisionVGG16Features, frames_to_tensor,
 )
 from v2c_drake.cnet.model import CaptionConfig, CNet, load, model_config, uniform_frame_indices
-from v2c_drake.cnet.vdm import video_difference_map, vdm_energy
+from v2c_drake.cnet.vdm import VIEW_FRACTION, vdm_views, video_difference_map, vdm_energy
 from v2c_drake.errors import InputError
 
 torch.set_num_threads(1)
@@ -26,7 +26,7 @@ def test_shapes(use_vdm):
     torch.manual_seed(0)
     m = CNet(CaptionConfig(use_vdm=use_vdm))
     frames = torch.randn(2, 30, 512)
-    vdm = torch.randn(2, 512) if use_vdm else None
+    vdm = torch.randn(2, 1024) if use_vdm else None  # the moved and the target view, 512 each
     captions = torch.tensor([encode("righthand stack red_block on blue_block"),
                              encode("lefthand wait")])
     logits, loss = m(frames, vdm, captions)
@@ -41,7 +41,7 @@ def test_shapes(use_vdm):
     for ids in (m.greedy(frames, vdm), m.beam_search(frames, vdm, beam=3)):
         assert ids.shape == (2, 30) and ids.dtype == torch.long
     with pytest.raises(ValueError):
-        m(frames, None if use_vdm else torch.randn(2, 512), captions)
+        m(frames, None if use_vdm else torch.randn(2, 1024), captions)
 
 
 def test_model_config_names():
@@ -208,6 +208,41 @@ def test_vdm_wait_is_near_zero():
     assert vdm_energy(video_difference_map(first, first)) == 0.0
     with pytest.raises(ValueError):
         video_difference_map(first, first[:10])
+
+
+def _frame_and_mask(squares):
+    """A 120x160 grey table with coloured squares [(colour, (y, x), side)], and their mask."""
+    frame = np.full((120, 160, 3), 90, np.uint8)
+    mask = np.zeros((120, 160), bool)
+    for colour, (y, x), side in squares:
+        frame[y:y + side, x:x + side] = colour
+        mask[y:y + side, x:x + side] = True
+    return frame, mask
+
+
+def test_vdm_views_show_the_moved_object_and_its_target():
+    red, blue, green = (217, 26, 26), (26, 77, 230), (30, 200, 40)
+    # red (12 px) is stacked onto blue (16 px); green stays
+    first, first_mask = _frame_and_mask([(red, (10, 10), 12), (blue, (60, 100), 16), (green, (90, 20), 12)])
+    last, last_mask = _frame_and_mask([(blue, (60, 100), 16), (red, (62, 102), 12), (green, (90, 20), 12)])
+    views = vdm_views(first, last, first_mask, last_mask)
+    side = round(VIEW_FRACTION * 120)
+    assert views.shape == (2, side, side, 3) and views.dtype == np.uint8
+    moved, target = views
+    shown = lambda view, colour: int(np.all(view == colour, axis=2).sum())
+    assert shown(moved, red) == 12 * 12 and not moved[np.any(moved != red, axis=2) & moved.any(axis=2)].any()
+    assert shown(target, blue) == 16 * 16 and shown(target, red) == 0  # seen before it was covered
+    assert shown(moved, green) == shown(target, green) == 0  # what did not move is in neither
+    # the views keep the objects' sizes and centre them
+    rows, cols = np.nonzero(target.any(axis=2))
+    assert abs(rows.mean() - side // 2) <= 1 and abs(cols.mean() - side // 2) <= 1
+
+
+def test_vdm_views_of_a_wait_clip_are_black():
+    first, mask = _frame_and_mask([((217, 26, 26), (10, 10), 12), ((26, 77, 230), (60, 100), 16)])
+    assert not vdm_views(first, first.copy(), mask, mask).any()
+    with pytest.raises(ValueError):
+        vdm_views(first, first, mask, mask[:10])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -79,13 +79,25 @@ def test_a_shard_renders_what_the_single_run_rendered(dataset, tmp_path):
     assert not (tmp_path / "clips" / "demo_00000.json").exists()
 
 
+def test_two_workers_write_what_one_process_wrote(dataset, tmp_path):
+    summary = generate_demos(tmp_path, 2, SEED, progress=False, workers=2)
+    assert summary.rendered == 2 and sum(summary.splits.values()) == 2
+    for i in range(2):
+        for suffix in (".json", "_first.png", "_last.png"):
+            name = f"demo_{i:05d}{suffix}"
+            assert (tmp_path / "clips" / name).read_bytes() == (dataset / "clips" / name).read_bytes()
+    for split in ("train.txt", "test.txt"):
+        assert (tmp_path / split).read_text() == (dataset / split).read_text()
+
+
 @pytest.mark.parametrize("argv", [
     ["data", "demos", "--out", "X", "--clips", "2", "--shard", "2/2"],
     ["data", "demos", "--out", "X", "--clips", "2", "--shard", "one"],
+    ["data", "demos", "--out", "X", "--clips", "2", "--workers", "0"],
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, tmp_path, capsys):
     argv = [a if a != "X" else str(tmp_path / "d") for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "--shard" in err
+    assert len(err.strip().splitlines()) == 1 and ("--shard" in err or "--workers" in err)
     assert not (tmp_path / "d").exists()

@@ -36,7 +36,7 @@ def files(root):
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     root = tmp_path_factory.mktemp("gnet")
-    assert main(["data", "gnet", "--out", str(root), "--images", str(N), "--seed", "3"]) == 0
+    assert main(["data", "gnet", "--out", str(root), "--images", str(N), "--seed", "3", "--workers", "2"]) == 0
     return root
 
 
@@ -89,9 +89,10 @@ def test_resume_skips_complete_images_and_redoes_missing(dataset, tmp_path):
 
 
 def test_shards_equal_a_single_run(dataset, tmp_path):
+    """Two shards rendered one after the other in this process write the files of the 2-worker run."""
     for shard in ("1/2", "0/2"):
         assert main(["data", "gnet", "--out", str(tmp_path), "--images", str(N), "--seed", "3",
-                     "--shard", shard]) == 0
+                     "--shard", shard, "--workers", "1"]) == 0
     assert files(tmp_path) == files(dataset)
 
 
@@ -109,6 +110,7 @@ def test_reader_batches_go_into_the_loss(dataset):
 @pytest.mark.parametrize("argv", [
     ["data", "gnet", "--out", "{tmp}/d", "--images", "2", "--shard", "2/2"],
     ["data", "gnet", "--out", "{tmp}/d", "--images", "0"],
+    ["data", "gnet", "--out", "{tmp}/d", "--images", "2", "--workers", "0"],
     ["train", "gnet", "--data", "{tmp}/missing", "--out", "{tmp}/w.pt"],
     ["train", "gnet", "--data", "{tmp}", "--out", "{tmp}/w.pt", "--input", "depth"],
     ["eval", "gnet", "--data", "{tmp}/missing", "--json", "{tmp}/m.json"],

@@ -90,3 +90,37 @@ def test_symmetric_objects_accept_equivalent_closing_directions():
     assert truth_matches(turned(disk, math.pi / 4), disk, pixels=1257)
     assert not truth_matches(turned(stick, math.pi / 2), stick, pixels=800)
     assert not truth_matches(Grasp(160, 100, 0.2, 30, 29), block, pixels=870)  # elsewhere
+
+
+def test_classifier_stage_tunes_only_the_classifier_and_resumes(runs, data, tmp_path):
+    out = runs[0]
+    for suffix in ("", ".ckpt"):  # a copy of the finished 4-epoch run
+        (tmp_path / f"stage.pt{suffix}").write_bytes((out / f"full.pt{suffix}").read_bytes())
+    before = GNet.load(tmp_path / "stage.pt")
+    config = TrainConfig(epochs=4, classifier_epochs=2, **FAST)
+    history = train(data, tmp_path / "stage.pt", gnet_config=TINY, config=config, progress=False,
+                    log=lambda _: None)
+    assert [h.get("epoch") for h in history[:4]] == [1, 2, 3, 4]
+    assert [h["classifier_epoch"] for h in history[4:]] == [1, 2]
+    assert all(0.0 <= h["crop_accuracy"] <= 1.0 for h in history[4:])
+    after = GNet.load(tmp_path / "stage.pt")
+    same = lambda a, b: all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    assert same(before.segnet, after.segnet) and not same(before.classifier, after.classifier)
+    messages = []
+    again = train(data, tmp_path / "stage.pt", gnet_config=TINY, config=config, progress=False,
+                  log=messages.append)
+    assert again == history and any("classifier stage after its epoch 2" in m for m in messages)
+
+
+def test_cluster_crops_hold_every_visible_object(runs, data):
+    from v2c_drake.data.gnet_dataset import Example, dataset_indices
+    from v2c_drake.gnet.train import cluster_crops
+    from v2c_drake.labels import CATEGORY_NAMES
+
+    model = GNet.load(runs[0] / "full.pt")
+    crops, labels = cluster_crops(model, data, "all", progress=False)
+    truth = [o["category"] for i in dataset_indices(data, "all") for o in Example(data, i).visible_objects()]
+    assert crops.dtype == torch.uint8 and crops.shape[1:] == (3, 32, 32) and len(crops) == len(labels)
+    assert len(labels) >= len(truth)  # the ground-truth crops, and the clusters that match one
+    names = [CATEGORY_NAMES[k] for k in labels.tolist()]
+    assert all(names.count(c) >= truth.count(c) for c in set(truth))

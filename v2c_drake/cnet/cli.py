@@ -10,10 +10,11 @@ DEFAULT_ENCODER = "models/weights/frame_encoder.pt"
 
 
 def _demos(args: argparse.Namespace) -> None:
-    from v2c_drake.synth.demos import generate_demos, parse_shard
+    from v2c_drake.parallel import check_workers, parse_shard
+    from v2c_drake.synth.demos import generate_demos
 
-    shard = parse_shard(args.shard)
-    summary = generate_demos(args.out, args.clips, args.seed, shard)
+    shard, workers = parse_shard(args.shard), check_workers(args.workers)
+    summary = generate_demos(args.out, args.clips, args.seed, shard, workers=workers)
     print(f"Rendered {summary.rendered} clips ({summary.skipped} already done) in "
           f"{summary.wall_s:.1f} s ({summary.clips_per_s:.2f} clips/s); "
           f"{args.out}: train {summary.splits['train']}, test {summary.splits['test']} clips")
@@ -81,6 +82,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     demos.add_argument("--clips", type=_positive, required=True, help="number of clips N")
     demos.add_argument("--seed", type=int, default=0, help="data set seed (default 0)")
     demos.add_argument("--shard", help="i/n: render only clips with index %% n == i")
+    demos.add_argument("--workers", type=int, help="processes rendering at once (default: one per core)")
     demos.set_defaults(func=_demos)
 
     encoder = train.add_parser("encoder", help="pre-train the frame encoder on demo frames")

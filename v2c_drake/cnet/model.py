@@ -36,7 +36,8 @@ TRAIN_HINT = "train one with `v2c train cnet --data DIR --model cnet|v2c --out F
 @dataclasses.dataclass
 class CaptionConfig:
     frame_feature_dim: int = 512  # D_f, width of F(I_t)
-    vdm_feature_dim: int = 512  # D_v, width of F(V) (ignored when use_vdm is False)
+    vdm_feature_dim: int = 1024  # D_v, width of F(V): the moved and the target view's
+    # features, 512 each (``train.encode_clip``; ignored when use_vdm is False)
     use_vdm: bool = True  # True: CNet; False: the V2C baseline (frame features only)
     hidden: int = 512  # LSTM units of encoder and decoder; also the encoder's input width
     num_frames: int = 30  # frames sampled uniformly per clip

@@ -3,18 +3,20 @@
 Three steps, each resumable:
 
 1. ``train_encoder``: pre-trains the project's ``FrameEncoder`` on the training split's frames
-   and VDMs with the heads of ``ENCODER_HEADS`` (56 outputs): for a frame, which of the 17
-   categories are on the table (multi-label) and which hand is in view (none/right/left); for a
-   VDM, which category moved and onto/into which (softmax, "none" for wait). Frames and VDMs
-   supervise only their own heads (``encoder_loss``). Written to
+   and VDM views (``vdm.vdm_views``) with the heads of ``ENCODER_HEADS`` (56 outputs): for a
+   frame, which of the 17 categories are on the table (multi-label) and which hand is in view
+   (none/right/left); for the moved view, which category moved, for the target view, onto/into
+   which (softmax, "none" for wait). Each image supervises only its own heads
+   (``encoder_loss``). Written to
    ``models/weights/frame_encoder.pt``.
-2. ``extract_features``: F(I_t) of the 30 uniformly sampled frames and F(V) of every clip, by
+2. ``extract_features``: F(I_t) of the 30 uniformly sampled frames and F(V) (the two views'
+   features side by side, ``encode_clip``) of every clip, by
    the frozen encoder, cached once in ``DIR/features_<masker>.pt`` (with the encoder's digest;
    a different encoder recomputes it).
 3. ``train_caption_model``: CNet (``--model cnet``) or V2C (``--model v2c``) by teacher forcing
    on the cached features, checkpointed every epoch to ``<out>.ckpt`` and resumed from there.
 
-The VDM's masks come from ``maskers`` (GNet-RGB where its weights exist, else ground truth).
+The VDM's object masks come from ``maskers`` (GNet-RGB where its weights exist, else ground truth).
 """
 
 from __future__ import annotations
@@ -31,9 +33,9 @@ from tqdm import tqdm
 
 from v2c_drake import labels
 from v2c_drake.cnet.encoder import EncoderConfig, FrameEncoder, frames_to_tensor
-from v2c_drake.cnet.maskers import clip_colour_masks, make_masker, resolve_masker_name
+from v2c_drake.cnet.maskers import make_masker, resolve_masker_name
 from v2c_drake.cnet.model import CNet, model_config, uniform_frame_indices
-from v2c_drake.cnet.vdm import video_difference_map
+from v2c_drake.cnet.vdm import vdm_views
 from v2c_drake.commands import HANDS, PAD_ID, encode, parse
 from v2c_drake.data.iit_v2c import Clip, read_annotations
 from v2c_drake.errors import InputError
@@ -53,7 +55,7 @@ IGNORE = -100
 # slim widths: pre-training and feature extraction must fit a shared 2-core CPU
 ENCODER_CONFIG = EncoderConfig(input_size=80, widths=(8, 16, 32, 64), feature_dim=512,
                                num_classes=3 * K + 5)
-FRAMES_PER_CLIP = 3  # frames per training clip in encoder pre-training (and its VDM 4 times)
+FRAMES_PER_CLIP = 3  # frames per training clip in encoder pre-training (and each VDM view 4 times)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -76,8 +78,8 @@ def load_split(data: str | pathlib.Path, split: str) -> list[Clip]:
 
 def clip_inputs(data: pathlib.Path, clip: Clip, masker_name: str,
                 num_frames: int = 30) -> tuple[np.ndarray, np.ndarray]:
-    """A clip's ``num_frames`` uniformly sampled frames uint8 (T, S, S, 3) and its VDM (S, S, 3)
-    from the annotated first and last frame's colour masks."""
+    """A clip's ``num_frames`` uniformly sampled frames uint8 (T, H, W, 3) and its VDM views
+    (2, S, S, 3) (``vdm.vdm_views``) from its annotated first and last frame."""
     frames, _ = read_video(data / "clips" / f"{clip.clip_id}.mp4")
     first, last = instance_masks(data, clip.clip_id) if masker_name == "ground_truth" else (None, None)
     return video_inputs(frames[clip.first_frame:clip.last_frame + 1],
@@ -85,9 +87,18 @@ def clip_inputs(data: pathlib.Path, clip: Clip, masker_name: str,
 
 
 def video_inputs(frames: np.ndarray, masker, num_frames: int = 30) -> tuple[np.ndarray, np.ndarray]:
-    """Sampled frames and VDM of a whole video's frames (T, H, W, 3) with ``masker``."""
+    """Sampled frames (T, H, W, 3) and VDM views (2, S, S, 3) of a whole video's frames
+    (T, H, W, 3), object masks of the first and last frame from ``masker``."""
     sampled = frames[uniform_frame_indices(len(frames), num_frames)]
-    return sampled, video_difference_map(*clip_colour_masks(frames[0], frames[-1], masker))
+    first, last = frames[0], frames[-1]
+    return sampled, vdm_views(first, last, masker.object_mask(first, "first"),
+                              masker.object_mask(last, "last"))
+
+
+def encode_clip(extractor, sampled: np.ndarray, views: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    """F(I_t) of the sampled frames (T, D) and F(V) (2D,): the moved view's and the target
+    view's features side by side."""
+    return extractor(sampled), extractor(views).flatten()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -140,11 +151,13 @@ def _frame_targets(record: dict, frame_index: int) -> tuple[np.ndarray, list[int
     return visible, [hand, IGNORE, IGNORE]
 
 
-def _vdm_targets(command: str) -> tuple[np.ndarray, list[int]]:
+def _vdm_targets(command: str) -> tuple[tuple[np.ndarray, list[int]], tuple[np.ndarray, list[int]]]:
+    """Targets of the moved view (its category) and of the target view (the target's), 0 for none."""
     c = parse(command)
     moved = labels.category(c.obj).class_index if c.obj else 0
     target = labels.category(c.target).class_index if c.target else 0
-    return np.full(K, np.nan, np.float32), [IGNORE, moved, target]
+    not_a_frame = np.full(K, np.nan, np.float32)
+    return (not_a_frame, [IGNORE, moved, IGNORE]), (not_a_frame, [IGNORE, IGNORE, target])
 
 
 def encoder_loss(logits: torch.Tensor, visible: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
@@ -166,8 +179,8 @@ def encoder_loss(logits: torch.Tensor, visible: torch.Tensor, classes: torch.Ten
 def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, seed: int,
                      progress: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Images uint8 (N, 3, S, S), visible-category targets (N, 17) and head classes (N, 3) for
-    pre-training: per clip FRAMES_PER_CLIP random frames (all but one with the hand in view) and its VDM in 4 orientations (quarter
-    turns, every other one mirrored: they keep which object moved where)."""
+    pre-training: per clip FRAMES_PER_CLIP random frames (all but one with the hand in view) and
+    its two VDM views in 4 orientations each (quarter turns, every other one mirrored)."""
     rng = np.random.default_rng(seed)
     size = ENCODER_CONFIG.input_size
     images, visible, classes = [], [], []
@@ -180,13 +193,14 @@ def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, se
                                            replace=False), rng.integers(len(frames), size=1)])
         first, last = (instance_masks(data, clip.clip_id) if masker_name == "ground_truth"
                        else (None, None))
-        vdm = video_difference_map(*clip_colour_masks(frames[clip.first_frame],
-                                                      frames[clip.last_frame],
-                                                      make_masker(masker_name, first, last)))
-        vdms = np.stack([np.rot90(vdm if k % 2 == 0 else vdm[::-1], k) for k in range(4)])
-        x = frames_to_tensor(np.concatenate([frames[picks], vdms]), size)  # (n, 3, S, S)
-        images.append((x * 255).round().to(torch.uint8))
-        for v, c in [_frame_targets(record, int(i)) for i in picks] + [_vdm_targets(clip.command)] * 4:
+        masker = make_masker(masker_name, first, last)
+        a, b = frames[clip.first_frame], frames[clip.last_frame]
+        views = vdm_views(a, b, masker.object_mask(a, "first"), masker.object_mask(b, "last"))
+        turned = [np.rot90(v if k % 2 == 0 else v[::-1], k) for v in views for k in range(4)]
+        x = torch.cat([frames_to_tensor(frames[picks], size), frames_to_tensor(np.stack(turned), size)])
+        images.append((x * 255).round().to(torch.uint8))  # (n, 3, S, S)
+        moved_view, target_view = _vdm_targets(clip.command)
+        for v, c in [_frame_targets(record, int(i)) for i in picks] + [moved_view] * 4 + [target_view] * 4:
             visible.append(v)
             classes.append(c)
     return torch.cat(images), torch.from_numpy(np.stack(visible)), torch.tensor(classes)
@@ -242,7 +256,7 @@ def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_EN
 
 def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path = DEFAULT_ENCODER,
                      masker: str = "auto", progress: bool = True, split: str = "all") -> dict:
-    """{"clip_ids", "frames" (N, 30, D) float32, "vdm" (N, D) float32, "masker"} for the clips of
+    """{"clip_ids", "frames" (N, 30, D) float32, "vdm" (N, 2D) float32, "masker"} for the clips of
     ``split``, cached in ``DIR/features_<masker>.pt``: a cache made by the same encoder that
     holds every clip asked for is reused, anything else is recomputed."""
     data, encoder_path = pathlib.Path(data), pathlib.Path(encoder_path)
@@ -262,10 +276,9 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
     extractor = encoder.extractor()
     frames_out, vdm_out = [], []
     for clip in tqdm(clips, desc=f"features ({masker_name} masks)", unit="clip", disable=not progress):
-        sampled, vdm = clip_inputs(data, clip, masker_name)
-        f = extractor(np.concatenate([sampled, vdm[None]]))  # (31, D)
-        frames_out.append(f[:-1].half())
-        vdm_out.append(f[-1].half())
+        frame_features, vdm_features = encode_clip(extractor, *clip_inputs(data, clip, masker_name))
+        frames_out.append(frame_features.half())  # (30, D)
+        vdm_out.append(vdm_features.half())  # (2D,)
     features = {"encoder": digest, "masker": masker_name, "clip_ids": ids,
                 "frames": torch.stack(frames_out), "vdm": torch.stack(vdm_out)}
     _save_torch(features, cache)
@@ -334,7 +347,7 @@ def train_caption_model(data: str | pathlib.Path, model: str, out: str | pathlib
 
 
 def predict(net: CNet, frames: torch.Tensor, vdm: torch.Tensor, batch_size: int = 256) -> list[str]:
-    """Greedy captions of cached features (N, 30, D) and (N, D)."""
+    """Greedy captions of cached features (N, 30, D) and (N, 2D)."""
     out = []
     for i in range(0, len(frames), batch_size):
         v = vdm[i:i + batch_size] if net.config.use_vdm else None
@@ -344,7 +357,7 @@ def predict(net: CNet, frames: torch.Tensor, vdm: torch.Tensor, batch_size: int 
 
 class VideoCaptioner:
     """A whole video's frames uint8 (T, H, W, 3) -> its command sentence: 30 sampled frames and
-    the VDM of the first and last frame (masks from ``masker``) through the frame encoder, then
+    the VDM views of the first and last frame (masks from ``masker``) through the frame encoder, then
     greedy decoding by a CNet or V2C model."""
 
     def __init__(self, net: CNet, encoder: FrameEncoder, masker):
@@ -364,9 +377,9 @@ class VideoCaptioner:
         return cls(net, encoder, masker)
 
     def __call__(self, frames: np.ndarray) -> str:
-        sampled, vdm = video_inputs(frames, self.masker, self.net.config.num_frames)
-        f = self.extractor(np.concatenate([sampled, vdm[None]]))  # (31, D)
-        return predict(self.net, f[None, :-1], f[None, -1])[0]
+        frame_features, vdm_features = encode_clip(
+            self.extractor, *video_inputs(frames, self.masker, self.net.config.num_frames))
+        return predict(self.net, frame_features[None], vdm_features[None])[0]
 
 
 def caption_video(video: str | pathlib.Path, weights: str | pathlib.Path = DEFAULT_WEIGHTS["cnet"],

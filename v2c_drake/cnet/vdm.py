@@ -7,13 +7,26 @@ segments an object, black on the background. Where nothing moved the two masks (
 and the VDM is black after thresholding; a moved object leaves non-zero pixels where it was (now
 background) and where it is now. F(V), the VDM's CNN feature, is CNet's local feature; feed the
 VDM (H, W, 3) uint8 to the same ``FeatureExtractor`` as the frames.
+
+``vdm_views`` (our addition) is what CNet encodes: the VDM says *where* something changed, and
+two views cut from the first frame's colour mask say *what*: the moved view holds the object
+segments the VDM found vacated (the moved object, where it was), the target view the segments
+under its new place (what it was put on or into, seen before it was covered). Both are squares
+of a fixed fraction of the frame, so objects keep their size (a block is smaller than a plate).
+With the paper's VDM alone the captioner had to find the target in whole-frame features, which
+at our frame size failed half the time (target slot 0.53 on held-out clips).
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
+from v2c_drake.gnet.colour_mask import colour_mask
+
 DEFAULT_THRESHOLD = 16  # uint8 units per channel; below this, a difference is noise
+VIEW_FRACTION = 0.47  # side of a VDM view / the frame's shorter side (a plate fits with margin)
+MIN_OVERLAP_PX = 20  # changed pixels a segment needs to count, at 240x240 (scaled with area)
 
 
 def video_difference_map(first_colour_mask: np.ndarray, last_colour_mask: np.ndarray,
@@ -44,3 +57,51 @@ def vdm_energy(vdm: np.ndarray) -> float:
     if vdm.ndim != 3 or vdm.size == 0:
         raise ValueError(f"vdm must be (H, W, C), got {vdm.shape}")
     return float(np.count_nonzero(vdm.any(axis=2))) / (vdm.shape[0] * vdm.shape[1])
+
+
+def vdm_views(first_frame: np.ndarray, last_frame: np.ndarray, first_mask: np.ndarray,
+              last_mask: np.ndarray, threshold: int = DEFAULT_THRESHOLD,
+              view_fraction: float = VIEW_FRACTION) -> np.ndarray:
+    """The moved view and the target view of a clip, uint8 (2, S, S, 3), S = ``view_fraction``
+    of the frames' shorter side.
+
+    ``first_frame``/``last_frame``: (H, W, 3) uint8; ``first_mask``/``last_mask``: (H, W) bool
+    object masks of them. With V = ``video_difference_map`` of their colour masks, a pixel is
+    *vacated* where V is set, the first frame has an object and the last none, and *arrived*
+    where V is set and the last frame has an object. Each 8-connected segment of the first mask
+    goes to the moved view if more of its pixels were vacated than arrived at, to the target
+    view otherwise, if at least ``MIN_OVERLAP_PX`` (scaled to the frame) of them changed. A view
+    is the first frame's colour mask of its segments in an S x S square centred on their
+    centroid (zero outside the frame); all zero when no segment qualifies (a ``wait`` clip).
+    """
+    first_mask, last_mask = np.asarray(first_mask, bool), np.asarray(last_mask, bool)
+    H, W = first_mask.shape
+    if last_mask.shape != (H, W) or first_frame.shape[:2] != (H, W) or last_frame.shape[:2] != (H, W):
+        raise ValueError(f"frames {first_frame.shape}, {last_frame.shape} and masks {first_mask.shape}, "
+                         f"{last_mask.shape} must share one (H, W)")
+    changed = video_difference_map(colour_mask(first_frame, first_mask),
+                                   colour_mask(last_frame, last_mask), threshold).any(axis=2)
+    vacated, arrived = changed & first_mask & ~last_mask, changed & last_mask
+    count, segments = cv2.connectedComponents(first_mask.astype(np.uint8), connectivity=8)
+    min_px = max(1, round(MIN_OVERLAP_PX * H * W / 240 ** 2))
+    moved, target = np.zeros((H, W), bool), np.zeros((H, W), bool)
+    for k in range(1, count):
+        segment = segments == k
+        out, into = int((vacated & segment).sum()), int((arrived & segment).sum())
+        if max(out, into) >= min_px:
+            (moved if out > into else target)[segment] = True
+    side = max(1, round(view_fraction * min(H, W)))
+    return np.stack([_view(first_frame, m, side) for m in (moved, target)])
+
+
+def _view(frame: np.ndarray, mask: np.ndarray, side: int) -> np.ndarray:
+    """frame's colour mask of ``mask`` in a side x side square centred on the mask's centroid."""
+    view = np.zeros((side, side, 3), np.uint8)
+    rows, cols = np.nonzero(mask)
+    if rows.size == 0:
+        return view
+    r0, c0 = round(rows.mean()) - side // 2, round(cols.mean()) - side // 2
+    H, W = mask.shape
+    fr0, fc0, fr1, fc1 = max(0, r0), max(0, c0), min(H, r0 + side), min(W, c0 + side)
+    view[fr0 - r0:fr1 - r0, fc0 - c0:fc1 - c0] = colour_mask(frame[fr0:fr1, fc0:fc1], mask[fr0:fr1, fc0:fc1])
+    return view

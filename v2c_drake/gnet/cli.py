@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import re
 
 from v2c_drake.errors import InputError
 
@@ -23,22 +22,14 @@ def _check_input(value: str) -> str:
     return value
 
 
-def _parse_shard(text: str | None) -> tuple[int, int]:
-    if text is None:
-        return 0, 1
-    m = re.fullmatch(r"(\d+)/(\d+)", text)
-    if not m or int(m[2]) < 1 or int(m[1]) >= int(m[2]):
-        raise InputError(f"--shard {text!r}: expected i/n with 0 <= i < n, e.g. 0/2")
-    return int(m[1]), int(m[2])
-
-
 def _data(args: argparse.Namespace) -> None:
+    from v2c_drake.parallel import check_workers, parse_shard
     from v2c_drake.synth.gnet_scenes import generate_dataset
 
-    shard = _parse_shard(args.shard)
+    shard, workers = parse_shard(args.shard), check_workers(args.workers)
     if args.images < 1:
         raise InputError(f"--images must be >= 1, got {args.images}")
-    rendered, skipped = generate_dataset(args.out, args.images, args.seed, shard)
+    rendered, skipped = generate_dataset(args.out, args.images, args.seed, shard, workers=workers)
     print(f"Wrote {rendered} images to {args.out} (skipped {skipped} already complete; "
           f"shard {shard[0]}/{shard[1]} of {args.images}, seed {args.seed})")
 
@@ -51,12 +42,17 @@ def _train(args: argparse.Namespace) -> None:
     _check_input(args.input)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
+    if args.classifier_epochs < 0:
+        raise InputError(f"--classifier-epochs must be >= 0, got {args.classifier_epochs}")
     config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
-                         optimizer=args.optimizer)
-    history = train(args.data, args.out, args.input, config)
-    last = history[-1]
-    print(f"Saved GNet-{args.input.upper()} to {args.out} after {last['epoch']} epochs: loss "
-          f"{last['loss_total']:.4f}, val foreground IoU {last['val_foreground_iou']:.4f}, "
+                         optimizer=args.optimizer, classifier_epochs=args.classifier_epochs)
+    history = train(args.data, args.out, args.input, config, split_by_category=args.split_by_category)
+    joint = [h for h in history if "epoch" in h][-1]
+    stage = [h for h in history if "classifier_epoch" in h]
+    tail = f", test crop accuracy {stage[-1]['crop_accuracy']:.4f}" if stage else ""
+    print(f"Saved GNet-{args.input.upper()} to {args.out} after {joint['epoch']} epochs"
+          f"{f' + {len(stage)} classifier epochs' if stage else ''}: loss {joint['loss_total']:.4f}, "
+          f"val foreground IoU {joint['val_foreground_iou']:.4f}{tail}, "
           f"{sum(h['seconds'] for h in history) / 60:.1f} min training")
 
 
@@ -95,6 +91,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     p.add_argument("--images", type=int, required=True, help="number of images in the set")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--shard", help="i/n: render only images i, i+n, i+2n, ... (same files as one run)")
+    p.add_argument("--workers", type=int, help="processes rendering at once (default: one per core)")
     p.set_defaults(func=_data)
 
     p = train.add_parser("gnet", help="train GNet (SegNet + classifier) on a `v2c data gnet` set")
@@ -106,6 +103,10 @@ def add_commands(data, train, evaluate, commands) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--optimizer", default="sgd", help="sgd (the paper, default) or adam (converges in "
                                                       "far fewer steps; the shipped weights)")
+    p.add_argument("--classifier-epochs", type=int, default=0,
+                   help="then fine-tune the classifier alone on the SegNet's own clusters (default 0)")
+    p.add_argument("--split-by-category", action="store_true",
+                   help="take clusters per predicted category (touching objects stay apart)")
     p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
     p.set_defaults(func=_train)
 

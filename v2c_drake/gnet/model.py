@@ -41,7 +41,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.io import atomic_path
 from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
 from v2c_drake.gnet.colour_mask import classifier_input, colour_mask
-from v2c_drake.gnet.grasp import Grasp, find_clusters, find_clusters_by_label, scaled_min_cluster_pixels
+from v2c_drake.gnet.grasp import Cluster, Grasp, find_clusters, find_clusters_by_label, scaled_min_cluster_pixels
 from v2c_drake.gnet.segnet import SegNet, SegNetConfig
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
 
@@ -201,11 +201,10 @@ class GNet(nn.Module):
         return total, {"total": total.item(), "seg": seg_loss.item(), "cls": cls_loss.item()}
 
     @torch.no_grad()
-    def detect(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> Detection:
-        """Grasps in one image: rgb HxWx3 uint8, depth HxW float32 metres (None for "rgb").
-
-        Runs in eval mode (the module's training flag is restored afterwards).
-        """
+    def segment(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> tuple[np.ndarray, list[Cluster]]:
+        """The object mask (HxW bool) of one image and its clusters (noise dropped), at the
+        image's full size; rgb HxWx3 uint8, depth HxW float32 metres (None for "rgb"). Runs in
+        eval mode (the module's training flag is restored afterwards)."""
         was_training = self.training
         self.eval()
         try:
@@ -219,21 +218,36 @@ class GNet(nn.Module):
             if self.config.split_by_category:
                 # each object pixel gets its most likely category (max(0) is 20x faster than argmax)
                 pred = np.where(object_mask, probs[1:].max(0).indices.numpy() + 1, 0)
-                clusters = find_clusters_by_label(pred, min_px)
-            else:
-                clusters = find_clusters(object_mask, min_px)
-            grasps = []
-            if clusters:
-                size = self.config.classifier.input_size
-                crops = torch.stack([classifier_input(rgb, c.mask, size) for c in clusters])  # (N, 3, S, S)
-                scores, classes = self.classifier(crops).softmax(-1).max(-1)  # (N,), (N,)
-                grasps = [
-                    dataclasses.replace(c.grasp, label=CATEGORY_NAMES[k], score=float(s))
-                    for c, k, s in zip(clusters, classes.tolist(), scores.tolist())
-                ]
-            return Detection(grasps, object_mask, colour_mask(rgb, object_mask))
+                return object_mask, find_clusters_by_label(pred, min_px)
+            return object_mask, find_clusters(object_mask, min_px)
         finally:
             self.train(was_training)
+
+    def crops(self, rgb: np.ndarray, clusters: list[Cluster]) -> torch.Tensor:
+        """The classifier's inputs (N, 3, S, S) for the clusters of one rgb image."""
+        size = self.config.classifier.input_size
+        return torch.stack([classifier_input(rgb, c.mask, size) for c in clusters])
+
+    @torch.no_grad()
+    def detect(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> Detection:
+        """Grasps in one image: rgb HxWx3 uint8, depth HxW float32 metres (None for "rgb").
+
+        Runs in eval mode (the module's training flag is restored afterwards).
+        """
+        object_mask, clusters = self.segment(rgb, depth)
+        grasps = []
+        if clusters:
+            was_training = self.training
+            self.eval()
+            try:
+                scores, classes = self.classifier(self.crops(rgb, clusters)).softmax(-1).max(-1)  # (N,), (N,)
+            finally:
+                self.train(was_training)
+            grasps = [
+                dataclasses.replace(c.grasp, label=CATEGORY_NAMES[k], score=float(s))
+                for c, k, s in zip(clusters, classes.tolist(), scores.tolist())
+            ]
+        return Detection(grasps, object_mask, colour_mask(rgb, object_mask))
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

@@ -17,6 +17,14 @@ The trained network labels pixels with categories (``SegNetConfig.num_classes`` 
 improvement over the paper's binary mask: clusters are taken per category, so a fruit on a plate
 and two blocks side by side stay apart); its grasp labels still come from the classifier.
 
+Then, for ``classifier_epochs`` more epochs (our addition), the classifier alone is fine-tuned
+on crops of the trained SegNet's own clusters of the training images, each labelled with the
+ground-truth object covering most of it (clusters mostly background are left out), together
+with the ground-truth crops, turned by random quarter turns and mirrored. At inference the
+classifier sees predicted masks, rounder and coarser than the renderer's: on ground-truth crops
+the jointly trained classifier is 98.7% right, on predicted ones 70% (a red block's blob reads
+as a red cup, a lemon's as a yellow block).
+
 After every epoch the whole state (weights, optimiser, epoch, history) goes atomically to
 ``<out>.ckpt``; ``train`` resumes from it when it exists (with the same settings, except that
 the epoch count may grow, which stretches the learning-rate schedule), and the final
@@ -31,15 +39,17 @@ import pathlib
 import time
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import torch
 from tqdm import tqdm
 
-from v2c_drake.data.gnet_dataset import GNetDataset, collate
+from v2c_drake.data.gnet_dataset import Example, GNetDataset, collate, dataset_indices
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig
 from v2c_drake.io import atomic_path
-from v2c_drake.labels import NUM_CLASSES
+from v2c_drake.gnet.colour_mask import classifier_input
+from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
 
 
 @dataclass(frozen=True)
@@ -56,14 +66,20 @@ class TrainConfig:
     max_crops: int = 24  # classifier crops per step, a random subset of the batch's objects
     val_images: int = 24  # test-split images for the per-epoch foreground IoU
     seed: int = 0
+    classifier_epochs: int = 0  # then the classifier alone on the SegNet's own clusters
+    classifier_lr: float = 1e-3  # peak learning rate (AdamW, cosine) of that stage
+    classifier_batch_size: int = 64
+    min_cluster_overlap: float = 0.5  # share of a cluster its object must cover to label it
 
 
-def model_config(input: str) -> GNetConfig:
-    """The shipped GNet: slim SegNet (16..128) at 180x240 with per-category masks."""
+def model_config(input: str, split_by_category: bool = False) -> GNetConfig:
+    """The shipped GNet: slim SegNet (16..128) at 180x240 with per-category masks; clusters per
+    category when ``split_by_category``."""
     if input not in INPUT_CHANNELS:
         raise InputError(f"--input {input!r}: allowed {', '.join(INPUT_CHANNELS)}")
     return GNetConfig(input=input, segnet=SegNetConfig(in_channels=INPUT_CHANNELS[input],
-                                                         num_classes=NUM_CLASSES + 1))
+                                                         num_classes=NUM_CLASSES + 1),
+                      split_by_category=split_by_category)
 
 
 def checkpoint_path(out: str | pathlib.Path) -> pathlib.Path:
@@ -97,10 +113,11 @@ def quick_foreground_iou(model: GNet, data: GNetDataset, count: int) -> float:
 
 def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd",
           config: TrainConfig = TrainConfig(), gnet_config: GNetConfig | None = None,
-          progress: bool = True, log=print) -> list[dict]:
+          progress: bool = True, log=print, split_by_category: bool = False) -> list[dict]:
     """Trains a GNet on the set at ``data`` and saves it to ``out`` (resuming from ``out``.ckpt
-    when present). Returns the per-epoch history (dicts of floats)."""
-    gnet_config = model_config(input) if gnet_config is None else gnet_config
+    when present). Returns the per-epoch history (dicts of floats: the joint epochs', then the
+    classifier stage's). ``split_by_category`` applies to the default ``gnet_config``."""
+    gnet_config = model_config(input, split_by_category) if gnet_config is None else gnet_config
     if config.epochs < 1 or config.batch_size < 1:
         raise InputError(f"--epochs and --batch-size must be >= 1, got {config.epochs}, {config.batch_size}")
     if config.optimizer not in ("sgd", "adam"):
@@ -173,14 +190,115 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
         with atomic_path(ckpt_path) as tmp:
             torch.save({"settings": _jsonable(settings), "state_dict": model.state_dict(),
                         "optimizer": optimizer.state_dict(), "epoch": epoch + 1, "history": history}, tmp)
+    if config.classifier_epochs:
+        history = finetune_classifier(model, data, config, ckpt_path, settings, history, progress, log)
     model.save(out)
+    return history
+
+
+def cluster_crops(model: GNet, data: str | pathlib.Path, split: str = "train",
+                  min_overlap: float = 0.5, progress: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+    """Classifier crops uint8 (N, 3, S, S) and labels (N,) (position in CATEGORY_NAMES) of the
+    images of ``split``: every cluster ``model.segment`` finds whose largest ground-truth object
+    covers at least ``min_overlap`` of it, labelled with that object, and every visible object's
+    ground-truth crop."""
+    crops, labels = [], []
+    root = pathlib.Path(data)
+    for index in tqdm(dataset_indices(root, split), desc="classifier crops", unit="img", disable=not progress):
+        ex = Example(root, index)
+        objects = {o["instance"]: o for o in ex.visible_objects()}
+        _, clusters = model.segment(ex.rgb, ex.depth if model.config.input == "rgbd" else None)
+        masks, names = [], []
+        for c in clusters:
+            ids, counts = np.unique(ex.instances[c.mask], return_counts=True)
+            best = int(np.argmax(np.where(ids > 0, counts, -1)))
+            if ids[best] in objects and counts[best] >= min_overlap * c.pixels:
+                masks.append(c.mask)
+                names.append(objects[ids[best]]["category"])
+        masks += [ex.instances == i for i in objects]
+        names += [o["category"] for o in objects.values()]
+        size = model.config.classifier.input_size
+        for mask, name in zip(masks, names):
+            crops.append(classifier_input(ex.rgb, mask, size).mul(255).round().to(torch.uint8))
+            labels.append(CATEGORY_NAMES.index(name))
+    return torch.stack(crops), torch.tensor(labels)
+
+
+def finetune_classifier(model: GNet, data: str | pathlib.Path, config: TrainConfig,
+                        ckpt_path: pathlib.Path, settings: dict, history: list[dict],
+                        progress: bool = True, log=print) -> list[dict]:
+    """The classifier stage (module docstring): ``config.classifier_epochs`` epochs over
+    ``cluster_crops`` of the training split, the SegNet frozen; checkpointed every epoch (the
+    checkpoint's ``classifier_epoch``) and resumed from there. Returns the history with one
+    record per epoch (``classifier_epoch``, ``loss_cls``, ``crop_accuracy`` on the test split's
+    cluster crops, ``seconds``) appended."""
+    optimizer = torch.optim.AdamW(model.classifier.parameters(), lr=config.classifier_lr, weight_decay=1e-4)
+    start = 0
+    ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+    if "classifier_epoch" in ckpt:
+        model.load_state_dict(ckpt["state_dict"])
+        optimizer.load_state_dict(ckpt["classifier_optimizer"])
+        start, history = ckpt["classifier_epoch"], ckpt["history"]
+        log(f"resuming the classifier stage after its epoch {start}")
+    if start >= config.classifier_epochs:
+        return history
+    crops, labels = cluster_crops(model, data, "train", config.min_cluster_overlap, progress)
+    try:
+        test_crops, test_labels = cluster_crops(model, data, "test", config.min_cluster_overlap, progress=False)
+    except InputError:  # a tiny set may have no test image
+        test_crops, test_labels = crops, labels
+    steps_per_epoch = math.ceil(len(crops) / config.classifier_batch_size)
+    total = steps_per_epoch * config.classifier_epochs
+    for epoch in range(start, config.classifier_epochs):
+        t0 = time.time()
+        model.classifier.train()
+        generator = torch.Generator().manual_seed(config.seed * 1000 + 500 + epoch)
+        order = torch.randperm(len(crops), generator=generator)
+        loss_sum = 0.0
+        bar = tqdm(range(steps_per_epoch), desc=f"classifier {epoch + 1}/{config.classifier_epochs}",
+                   unit="step", disable=not progress)
+        for s in bar:
+            for group in optimizer.param_groups:
+                group["lr"] = _lr(config.classifier_lr, 0, epoch * steps_per_epoch + s, total)
+            idx = order[s * config.classifier_batch_size:(s + 1) * config.classifier_batch_size]
+            x = crops[idx].float().div_(255)  # (B, 3, S, S)
+            turns = int(torch.randint(4, (1,), generator=generator))
+            x = torch.rot90(x, turns, dims=(2, 3))
+            if torch.rand(1, generator=generator) < 0.5:
+                x = x.flip(3)
+            loss = torch.nn.functional.cross_entropy(model.classifier(x), labels[idx])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            loss_sum += loss.item()
+            bar.set_postfix(loss=f"{loss.item():.3f}")
+        bar.close()
+        model.classifier.eval()
+        with torch.no_grad():
+            predicted = torch.cat([model.classifier(test_crops[i:i + 256].float().div_(255)).argmax(-1)
+                                   for i in range(0, len(test_crops), 256)])
+        record = {"classifier_epoch": epoch + 1, "loss_cls": loss_sum / steps_per_epoch,
+                  "crop_accuracy": float((predicted == test_labels).float().mean()),
+                  "seconds": time.time() - t0}
+        history = history + [record]
+        log(f"classifier epoch {epoch + 1}: loss {record['loss_cls']:.4f}, test crop accuracy "
+            f"{record['crop_accuracy']:.4f} ({len(test_crops)} crops), {record['seconds']:.0f} s")
+        with atomic_path(ckpt_path) as tmp:
+            torch.save({**ckpt, "settings": _jsonable(settings), "state_dict": model.state_dict(),
+                        "classifier_optimizer": optimizer.state_dict(), "classifier_epoch": epoch + 1,
+                        "history": history}, tmp)
+    model.eval()
     return history
 
 
 def _comparable(settings: dict) -> dict:
     """The settings a resumed run must share with the checkpoint's: all but the epoch count
-    (a run may be extended by more epochs)."""
-    return {**settings, "train": {k: v for k, v in settings["train"].items() if k != "epochs"}}
+    (a run may be extended by more epochs), the classifier stage's (it runs after them) and the
+    model's inference-only options (how
+    clusters are taken, ``split_by_category``), which do not change what is trained."""
+    model = {k: v for k, v in settings["model"].items() if k != "split_by_category"}
+    later = ("epochs", "classifier_epochs", "classifier_lr", "classifier_batch_size", "min_cluster_overlap")
+    return {**settings, "model": model, "train": {k: v for k, v in settings["train"].items() if k not in later}}
 
 
 def _jsonable(x):

@@ -420,19 +420,6 @@ def write_split_annotations(out: pathlib.Path, num_clips: int, seed: int) -> dic
     return {name: len(clips) for name, clips in splits.items()}
 
 
-def parse_shard(text: str | None) -> tuple[int, int]:
-    """``i/n`` (0 <= i < n) -> (i, n); None -> (0, 1)."""
-    if text is None:
-        return 0, 1
-    try:
-        i, n = (int(v) for v in text.split("/"))
-    except ValueError:
-        raise InputError(f"--shard {text!r}: expected i/n, e.g. 0/4") from None
-    if not (n >= 1 and 0 <= i < n):
-        raise InputError(f"--shard {text!r}: expected 0 <= i < n")
-    return i, n
-
-
 @dataclasses.dataclass
 class GenerationSummary:
     rendered: int
@@ -446,32 +433,43 @@ class GenerationSummary:
 
 
 def generate_demos(out: str | pathlib.Path, num_clips: int, seed: int,
-                   shard: tuple[int, int] = (0, 1), progress: bool = True) -> GenerationSummary:
+                   shard: tuple[int, int] = (0, 1), progress: bool = True, workers: int = 1,
+                   annotate: bool = True) -> GenerationSummary:
     """Renders clips ``index = shard_i, shard_i + n, ...`` below ``num_clips`` into ``out``,
-    skipping finished ones, then rebuilds train.txt/test.txt from all clips present. Clip
-    ``index`` depends only on (seed, index), so shards together equal one run."""
+    skipping finished ones, then (``annotate``) rebuilds train.txt/test.txt from all clips
+    present. Clip ``index`` depends only on (seed, index), so shards together equal one run;
+    ``workers`` > 1 splits the shard among that many processes (``v2c_drake.parallel``)."""
     if num_clips < 1:
         raise InputError(f"--clips {num_clips}: expected at least 1")
     out = pathlib.Path(out)
-    camera = demo_camera()
-    indices = range(shard[0], num_clips, shard[1])
-    todo = [i for i in indices if not (out / "clips" / f"demo_{i:05d}.json").is_file()]
     start = time.perf_counter()
-    for index in tqdm(todo, desc="demos", unit="clip", disable=not progress):
-        write_demo(out, render_demo(sample_demo(seed, index, camera), camera))
+    if workers > 1:
+        from v2c_drake.parallel import run_workers, worker_shards
+
+        parts = run_workers(generate_demos, worker_shards(shard, workers), out=out, num_clips=num_clips,
+                            seed=seed, progress=progress, annotate=False)
+        rendered, skipped = sum(p.rendered for p in parts), sum(p.skipped for p in parts)
+    else:
+        camera = demo_camera()
+        indices = range(shard[0], num_clips, shard[1])
+        todo = [i for i in indices if not (out / "clips" / f"demo_{i:05d}.json").is_file()]
+        for index in tqdm(todo, desc="demos", unit="clip", disable=not progress):
+            write_demo(out, render_demo(sample_demo(seed, index, camera), camera))
+        rendered, skipped = len(todo), len(indices) - len(todo)
     wall = time.perf_counter() - start
-    splits = write_split_annotations(out, num_clips, seed)
-    return GenerationSummary(len(todo), len(indices) - len(todo), wall, splits)
+    splits = write_split_annotations(out, num_clips, seed) if annotate else {}
+    return GenerationSummary(rendered, skipped, wall, splits)
 
 
-def synth_clips_per_s(num_clips: int = 6) -> float:
-    """Benchmark: demo clips rendered and written per second (one process), in a temp dir."""
+def synth_clips_per_s(num_clips: int = 12, workers: int | None = None) -> float:
+    """Benchmark: demo clips rendered and written per second by ``generate_demos`` with
+    ``workers`` processes (default: one per core) as `v2c data demos` runs it, into a temp dir,
+    the workers' start-up included."""
     import tempfile
 
-    camera = demo_camera()
-    render_demo(sample_demo(0, 0, camera), camera)  # warm-up: renderer start-up
+    from v2c_drake.parallel import default_workers
+
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        for index in range(num_clips):
-            write_demo(pathlib.Path(tmp), render_demo(sample_demo(1, index, camera), camera))
+        generate_demos(tmp, num_clips, seed=1, progress=False, workers=workers or default_workers())
         return num_clips / (time.perf_counter() - start)

@@ -405,15 +405,23 @@ BATCH_SIZE = 50  # images per SceneBatch (one plant + renderer)
 
 
 def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard: tuple[int, int] = (0, 1),
-                     batch_size: int = BATCH_SIZE, progress: bool = True) -> tuple[int, int]:
+                     batch_size: int = BATCH_SIZE, progress: bool = True, workers: int = 1) -> tuple[int, int]:
     """Renders images ``shard[0], shard[0] + shard[1], ...`` below ``images`` into ``out`` (the
     format of ``v2c_drake.data.gnet_dataset``), skipping complete ones. Image i belongs to batch
     i // batch_size, whose pool, table and lights come from ``batch_rng(seed, batch)``, and its
-    own draws from ``image_rng(seed, i)``, so any sharding gives the same files. Returns
-    (rendered, skipped)."""
+    own draws from ``image_rng(seed, i)``, so any sharding gives the same files; ``workers`` > 1
+    splits the shard among that many processes (``v2c_drake.parallel``). Returns (rendered,
+    skipped)."""
     from tqdm import tqdm
 
     from v2c_drake.data.gnet_dataset import is_complete, write_example
+
+    if workers > 1:
+        from v2c_drake.parallel import run_workers, worker_shards
+
+        results = run_workers(generate_dataset, worker_shards(shard, workers), out=out, images=images,
+                              seed=seed, batch_size=batch_size, progress=progress)
+        return sum(r[0] for r in results), sum(r[1] for r in results)
 
     out = pathlib.Path(out)
     first, step = shard
@@ -432,13 +440,16 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     return len(pending), len(todo) - len(pending)
 
 
-def synth_images_per_s(images: int = 50) -> float:
-    """Images per second that ``generate_dataset`` renders and writes in one process (one batch
-    of ``images``: the plant, renderer and pool built once, then each image posed, rendered,
-    noised, labelled and written), into a temporary directory."""
+def synth_images_per_s(images: int = 200, workers: int | None = None) -> float:
+    """Images per second that ``generate_dataset`` renders and writes with ``workers`` processes
+    (default: one per core) as `v2c data gnet` runs it: batches of 50 (each: plant, renderer and
+    pool built once, then each image posed, rendered, noised, labelled and written) into a
+    temporary directory, the workers' start-up included."""
     import time
+
+    from v2c_drake.parallel import default_workers
 
     with tempfile.TemporaryDirectory(prefix="v2c_gnet_bench_") as tmp:
         t0 = time.perf_counter()
-        generate_dataset(tmp, images, seed=0, batch_size=images, progress=False)
+        generate_dataset(tmp, images, seed=0, progress=False, workers=workers or default_workers())
         return images / (time.perf_counter() - t0)

@@ -1,0 +1,63 @@
+"""Sharded generators in worker processes, so that one `v2c data ...` command uses every core.
+
+Both data generators (``synth.gnet_scenes.generate_dataset``, ``synth.demos.generate_demos``)
+take ``shard = (i, n)`` and render items i, i + n, i + 2n, ... (each item depends only on the
+seed and its index), so shards together write exactly the files of one run. ``worker_shards``
+splits a shard among k workers, worker w taking (i + n w, n k); ``run_workers`` runs a generator
+once per shard, each in a fresh (spawned: Drake's renderer and torch are not fork-safe) process.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+from typing import Callable
+
+from v2c_drake.errors import InputError
+
+
+def default_workers() -> int:
+    """One worker per CPU core (the cores this process may use)."""
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def parse_shard(text: str | None) -> tuple[int, int]:
+    """``--shard i/n`` (0 <= i < n) -> (i, n); None -> (0, 1). InputError otherwise."""
+    if text is None:
+        return 0, 1
+    try:
+        i, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise InputError(f"--shard {text!r}: expected i/n with 0 <= i < n, e.g. 0/2") from None
+    if not (n >= 1 and 0 <= i < n):
+        raise InputError(f"--shard {text!r}: expected i/n with 0 <= i < n, e.g. 0/2")
+    return i, n
+
+
+def check_workers(workers: int | None) -> int:
+    """``--workers`` -> a worker count: None -> one per core; InputError below 1."""
+    if workers is None:
+        return default_workers()
+    if workers < 1:
+        raise InputError(f"--workers must be >= 1, got {workers}")
+    return workers
+
+
+def worker_shards(shard: tuple[int, int], workers: int) -> list[tuple[int, int]]:
+    """Shard (i, n) split into ``workers`` shards that together cover the same items."""
+    i, n = shard
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    return [(i + n * w, n * workers) for w in range(workers)]
+
+
+def run_workers(function: Callable, shards: list[tuple[int, int]], **kwargs) -> list:
+    """``function(shard=s, progress=(s is the first), **kwargs)`` for each shard in its own
+    process; their results in shard order. The first worker shows its progress bar."""
+    context = multiprocessing.get_context("spawn")
+    progress = kwargs.pop("progress", True)
+    with concurrent.futures.ProcessPoolExecutor(len(shards), mp_context=context) as pool:
+        futures = [pool.submit(function, shard=s, progress=progress and k == 0, **kwargs)
+                   for k, s in enumerate(shards)]
+        return [f.result() for f in futures]
