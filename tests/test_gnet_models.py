@@ -10,7 +10,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
 from v2c_drake.gnet.colour_mask import classifier_input, colour_mask, crop_box, mask_box
 from v2c_drake.gnet.grasp import Grasp
-from v2c_drake.gnet.model import Detection, GNet, GNetConfig, preprocess, segmentation_target
+from v2c_drake.gnet.model import Detection, GNet, GNetConfig, preprocess, segmentation_target, table_height_map
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNet, SegNetConfig
 from v2c_drake.labels import CATEGORIES, CATEGORY_NAMES
 
@@ -130,18 +130,34 @@ def test_colour_mask_and_crop():
 
 def test_preprocess():
     rgb = np.full((360, 480, 3), 255, np.uint8)
-    depth = np.full((360, 480), 0.75, np.float32)
+    depth = np.full((360, 480), 0.75, np.float32)  # the table
     depth[:10] = np.nan
     depth[10:20] = 0
-    depth[20:30] = 9.0
+    depth[20:30] = 9.0  # below the table
+    depth[200:240, 200:240] = 0.75 - 0.075  # a box 7.5 cm tall
+    depth[300:340, 100:140] = 0.75 - 0.5  # something far taller than the scale
     x = preprocess(rgb, depth)
     assert x.shape == (4, 180, 240) and x.dtype == torch.float32
     assert torch.all(x[:3] == 1)
     assert torch.all(x[3, :5] == 0) and torch.all(x[3, 5:10] == 0)  # holes
-    assert torch.all(x[3, 10:15] == 1) and x[3, 100, 100] == pytest.approx(0.5)
+    assert torch.all(x[3, 10:15] == 0)  # below the table: height clipped to 0
+    assert x[3, 110, 110] == pytest.approx(0.5, abs=1e-3)  # 7.5 cm / 15 cm
+    assert x[3, 160, 60] == 1 and x[3, 60, 60] == pytest.approx(0, abs=1e-3)
     assert preprocess(rgb, None, input="rgb", resolution=None).shape == (3, 360, 480)
     with pytest.raises(ValueError):
         preprocess(rgb, None, input="rgbd")
+
+
+def test_table_height_map_follows_a_tilted_table():
+    # a camera 0.8 m above a table it sees tilted: inverse depth affine in the pixels
+    rows, cols = np.mgrid[0:120, 0:160]
+    table = 1.0 / (1 / 0.8 + 0.0004 * (cols - 80) + 0.0002 * (rows - 60))
+    depth = table.astype(np.float32)
+    depth[40:60, 40:60] -= 0.05  # a 5 cm block
+    depth[0:5, 0:5] = 0  # a hole
+    height = table_height_map(depth)
+    assert height[50, 50] == pytest.approx(0.05, abs=1e-3)
+    assert np.abs(height[100:, 100:]).max() < 1e-3 and (height[0:5, 0:5] == 0).all()
 
 
 def test_config():
@@ -227,3 +243,24 @@ def test_load_bad_files(tmp_path):
     torch.save({"config": {"input": "rgbd"}, "state_dict": {}}, wrong)
     with pytest.raises(InputError, match="wrong.pt"):
         GNet.load(wrong)
+
+
+def test_touching_pieces_with_one_label_merge_into_one_object():
+    from v2c_drake.gnet.grasp import find_clusters
+    from v2c_drake.gnet.model import merge_touching_pieces
+
+    def piece(r0, r1, c0, c1):
+        mask = np.zeros((120, 160), bool)
+        mask[r0:r1, c0:c1] = True
+        return find_clusters(mask, 10)[0]
+
+    left, right = piece(20, 60, 20, 40), piece(20, 60, 40, 60)  # one 40x40 block split in two
+    apart = piece(80, 110, 100, 130)
+    merged = merge_touching_pieces([(left, "red_block", 0.6), (right, "red_block", 0.9),
+                                    (apart, "red_block", 0.8)], 10)
+    assert [(c.pixels, name, score) for c, name, score in merged] == [(1600, "red_block", 0.9),
+                                                                      (900, "red_block", 0.8)]
+    whole = merged[0][0].grasp
+    assert abs(whole.x - 39.5) < 1 and abs(whole.y - 39.5) < 1 and abs(whole.width - 40) < 1.5
+    kept = merge_touching_pieces([(left, "red_block", 0.6), (right, "orange_block", 0.9)], 10)
+    assert sorted(name for _, name, _ in kept) == ["orange_block", "red_block"]  # two objects

@@ -1,6 +1,7 @@
 """Training (v2c_drake.gnet.train) and evaluation (v2c_drake.evaluation.gnet_eval) of GNet on a
 tiny synthetic set: the loss falls, a run resumes from its checkpoint, eval writes its keys."""
 
+import dataclasses
 import json
 import math
 
@@ -8,6 +9,7 @@ import pytest
 import torch
 
 from v2c_drake.cli import main
+from v2c_drake.errors import InputError
 from v2c_drake.evaluation.gnet_eval import evaluate
 from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.model import GNet, GNetConfig
@@ -124,3 +126,17 @@ def test_cluster_crops_hold_every_visible_object(runs, data):
     assert len(labels) >= len(truth)  # the ground-truth crops, and the clusters that match one
     names = [CATEGORY_NAMES[k] for k in labels.tolist()]
     assert all(names.count(c) >= truth.count(c) for c in set(truth))
+
+
+def test_init_fine_tunes_from_given_weights(runs, data, tmp_path):
+    out, full = runs[0], runs[1]
+    messages = []
+    history = train(data, tmp_path / "tuned.pt", gnet_config=TINY, config=TrainConfig(epochs=1, **FAST),
+                    progress=False, log=messages.append, init=out / "full.pt")
+    assert any("starting from the weights of" in m for m in messages)
+    assert history[0]["loss_total"] < full[0]["loss_total"]  # below a random start's first epoch
+    other = GNetConfig(input="rgbd", segnet=dataclasses.replace(TINY.segnet, widths=(8, 16, 16)),
+                       classifier=TINY.classifier, resolution=TINY.resolution)
+    with pytest.raises(InputError, match="differs"):
+        train(data, tmp_path / "other.pt", gnet_config=other, config=TrainConfig(epochs=1, **FAST),
+              progress=False, log=lambda _: None, init=out / "full.pt")

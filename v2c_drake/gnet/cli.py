@@ -46,7 +46,8 @@ def _train(args: argparse.Namespace) -> None:
         raise InputError(f"--classifier-epochs must be >= 0, got {args.classifier_epochs}")
     config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed,
                          optimizer=args.optimizer, classifier_epochs=args.classifier_epochs)
-    history = train(args.data, args.out, args.input, config, split_by_category=args.split_by_category)
+    history = train(args.data, args.out, args.input, config, split_by_category=args.split_by_category,
+                    init=args.init)
     joint = [h for h in history if "epoch" in h][-1]
     stage = [h for h in history if "classifier_epoch" in h]
     tail = f", test crop accuracy {stage[-1]['crop_accuracy']:.4f}" if stage else ""
@@ -105,6 +106,7 @@ def add_commands(data, train, evaluate, commands) -> None:
                                                       "far fewer steps; the shipped weights)")
     p.add_argument("--classifier-epochs", type=int, default=0,
                    help="then fine-tune the classifier alone on the SegNet's own clusters (default 0)")
+    p.add_argument("--init", help="GNet weights to start from (fine-tuning) instead of random weights")
     p.add_argument("--split-by-category", action="store_true",
                    help="take clusters per predicted category (touching objects stay apart)")
     p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")

@@ -5,9 +5,12 @@ Units and conventions a caller must know:
 
 - Camera images arrive at full size (the paper's 360x480): rgb HxWx3 uint8, depth HxW float32
   metres. ``preprocess`` turns them into the network's input, (C, h, w) float32 at
-  ``GNetConfig.resolution`` (h, w): rgb / 255, then (for "rgbd") depth / 1.5 m clipped to [0, 1],
-  holes (0, negative, NaN, inf) = 0. RGB is resized with area averaging, depth with nearest
-  neighbour (so holes do not smear into surfaces).
+  ``GNetConfig.resolution`` (h, w): rgb / 255, then (for "rgbd") the height above the table,
+  ``table_height_map``, / 0.15 m clipped to [0, 1], holes (0, negative, NaN, inf) = 0. RGB is
+  resized with area averaging, depth with nearest neighbour (so holes do not smear into
+  surfaces). Raw depth (the paper's channel) varies by a few hundredths of its range between a
+  block and the table; the height map makes a 5 cm block a third of it, whatever the camera's
+  height, which is what finds an orange block or a kiwi on a brown table that colour misses.
 - The segmentation is computed at ``resolution`` and its logits are upsampled back to the image's
   full size before the argmax, so clusters, grasps and masks are all in full-size pixels, and the
   noise threshold is the paper's 200 pixels scaled by full image area relative to 360x480.
@@ -15,9 +18,10 @@ Units and conventions a caller must know:
   of it. 18 (ours): per-pixel category (0 = background, class index = position in
   ``CATEGORY_NAMES`` + 1), trained per category; clusters are the binary mask's regions too
   unless ``split_by_category``, which takes them per category so touching objects stay apart
-  (that needs an accurate category map: with the shipped, briefly trained weights it splits
-  single blocks into pieces, so it is off by default). In all cases the grasp's label and score
-  come from the classifier (softmax probability).
+  (a fruit on a plate, two blocks side by side). The category map is less accurate than the
+  classifier and sometimes splits one object between two categories, so after classification
+  touching pieces with the same label are merged again (``merge_touching_pieces``). In all
+  cases the grasp's label and score come from the classifier (softmax probability).
 - The object mask is where the probability of "background" is under 1/2 (for 2 classes, the
   argmax); with 18 classes each object pixel then takes its most likely category. (A plain
   argmax over 18 classes leaves pixels whose object probability is split among categories as
@@ -45,7 +49,10 @@ from v2c_drake.gnet.grasp import Cluster, Grasp, find_clusters, find_clusters_by
 from v2c_drake.gnet.segnet import SegNet, SegNetConfig
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
 
-DEPTH_SCALE_M = 1.5  # depth in metres is divided by this (and clipped to [0, 1])
+HEIGHT_SCALE_M = 0.15  # heights above the table in metres are divided by this (clipped to [0, 1])
+TABLE_START_M = 0.03  # the first table fit uses the pixels within this of the median depth
+TABLE_INLIER_M = 0.01  # and the later ones those within this of the last fit
+FIT_STRIDE = 4  # the fits use every 4th pixel of every 4th row
 INPUT_CHANNELS = {"rgbd": 4, "rgb": 3}
 TRAIN_HINT = "train one with `v2c train gnet --data DIR --out FILE`"
 
@@ -104,7 +111,8 @@ def preprocess(
     """Camera image -> network input (C, h, w) float32 in [0, 1]; the one way to do it.
 
     ``rgb``: HxWx3 uint8. ``depth``: HxW float metres (needed for "rgbd", ignored for "rgb").
-    Channels: R, G, B = rgb / 255, then D = depth / 1.5 clipped to [0, 1], holes 0.
+    Channels: R, G, B = rgb / 255, then D = ``table_height_map(depth)`` / 0.15 m clipped to
+    [0, 1], holes 0.
     ``resolution``: (h, w) to resize to, or None to keep HxW.
     """
     rgb = np.asarray(rgb)
@@ -122,14 +130,46 @@ def preprocess(
         depth = np.asarray(depth, dtype=np.float32)
         if depth.shape != (H, W):
             raise ValueError(f"depth {depth.shape} and rgb {(H, W)} differ in size")
-        d = np.where(np.isfinite(depth) & (depth > 0), depth / DEPTH_SCALE_M, 0.0).astype(np.float32)
-        d = np.clip(d, 0.0, 1.0)
+        depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
         if resize:
-            d = cv2.resize(d, (w, h), interpolation=cv2.INTER_NEAREST)
+            depth = cv2.resize(depth, (w, h), interpolation=cv2.INTER_NEAREST)
+        d = np.clip(table_height_map(depth) / HEIGHT_SCALE_M, 0.0, 1.0).astype(np.float32)
         channels.append(torch.from_numpy(d)[None])  # (1, h, w)
     elif input != "rgb":
         raise ValueError(f"input {input!r} must be 'rgbd' or 'rgb'")
     return torch.cat(channels, dim=0)
+
+
+def table_height_map(depth: np.ndarray) -> np.ndarray:
+    """Height above the table, HxW float32 metres, of a depth image (HxW metres, 0 = hole) that
+    looks down at a table filling most of it; 0 at holes.
+
+    The table is a plane, so its inverse depth is affine in the pixel coordinates. It is fitted
+    by least squares (on a grid of every ``FIT_STRIDE``-th pixel) to the pixels within
+    ``TABLE_START_M`` of the median depth (the table fills
+    most of the view), then twice more to the pixels within ``TABLE_INLIER_M`` of the last fit,
+    so neither the objects on it nor the floor past its edge move it. The height is the table's
+    depth minus the pixel's (along the optical axis: for a camera looking down, the height).
+    Fewer than 3 valid pixels: all 0."""
+    depth = np.asarray(depth, np.float32)
+    valid = depth > 0
+    step = FIT_STRIDE if valid[::FIT_STRIDE, ::FIT_STRIDE].sum() >= 3 else 1
+    rows, cols = np.nonzero(valid[::step, ::step])
+    if rows.size < 3:
+        return np.zeros(depth.shape, np.float32)
+    rows, cols = rows * step, cols * step
+    A = np.column_stack([cols, rows, np.ones_like(cols)]).astype(np.float64)  # (N, 3)
+    z = depth[rows, cols].astype(np.float64)
+    table, coef = np.full_like(z, np.median(z)), np.array([0.0, 0.0, 1.0 / np.median(z)])
+    for tolerance in (TABLE_START_M, TABLE_INLIER_M, TABLE_INLIER_M):
+        inliers = np.abs(z - table) < tolerance
+        if inliers.sum() < 3:
+            break
+        coef = np.linalg.lstsq(A[inliers], 1.0 / z[inliers], rcond=None)[0]
+        table = 1.0 / (A @ coef)
+    H, W = depth.shape
+    inverse_table = coef[0] * np.arange(W, dtype=np.float32)[None, :] + coef[1] * np.arange(H, dtype=np.float32)[:, None] + coef[2]
+    return np.where(valid, 1.0 / inverse_table - depth, 0.0).astype(np.float32)
 
 
 def segmentation_target(
@@ -157,6 +197,43 @@ class Detection:
     grasps: list[Grasp]
     object_mask: np.ndarray
     colour_mask: np.ndarray
+
+
+def merge_touching_pieces(labelled: list[tuple[Cluster, str, float]], min_cluster_pixels: int
+                          ) -> list[tuple[Cluster, str, float]]:
+    """Clusters split per category that touch (8-connected) and that the classifier gives the
+    same label are pieces of one object, whose pixels the segmentation split between two
+    categories: each such group becomes one cluster (its union, the grasp fitted again) with
+    the label and the highest score of its pieces. ``labelled``: (cluster, label, score);
+    returned largest cluster first."""
+    n = len(labelled)
+    group = list(range(n))
+
+    def root(i: int) -> int:
+        while group[i] != i:
+            group[i] = group[group[i]]
+            i = group[i]
+        return i
+
+    kernel = np.ones((3, 3), np.uint8)
+    grown = [cv2.dilate(c.mask.astype(np.uint8), kernel) > 0 for c, _, _ in labelled]
+    for i in range(n):
+        for j in range(i + 1, n):
+            if labelled[i][1] == labelled[j][1] and (grown[i] & labelled[j][0].mask).any():
+                group[root(j)] = root(i)
+    members: dict[int, list[int]] = {}
+    for i in range(n):
+        members.setdefault(root(i), []).append(i)
+    merged = []
+    for parts in members.values():
+        if len(parts) == 1:
+            merged.append(labelled[parts[0]])
+            continue
+        union = np.any([labelled[i][0].mask for i in parts], axis=0)
+        whole = find_clusters(union, min_cluster_pixels)[0]  # the pieces touch: one cluster
+        merged.append((whole, labelled[parts[0]][1], max(labelled[i][2] for i in parts)))
+    merged.sort(key=lambda item: -item[0].pixels)
+    return merged
 
 
 class GNet(nn.Module):
@@ -243,10 +320,10 @@ class GNet(nn.Module):
                 scores, classes = self.classifier(self.crops(rgb, clusters)).softmax(-1).max(-1)  # (N,), (N,)
             finally:
                 self.train(was_training)
-            grasps = [
-                dataclasses.replace(c.grasp, label=CATEGORY_NAMES[k], score=float(s))
-                for c, k, s in zip(clusters, classes.tolist(), scores.tolist())
-            ]
+            labelled = [(c, CATEGORY_NAMES[k], float(s)) for c, k, s in zip(clusters, classes.tolist(), scores.tolist())]
+            if self.config.split_by_category:
+                labelled = merge_touching_pieces(labelled, scaled_min_cluster_pixels(*rgb.shape[:2]))
+            grasps = [dataclasses.replace(c.grasp, label=name, score=score) for c, name, score in labelled]
         return Detection(grasps, object_mask, colour_mask(rgb, object_mask))
 
     def num_parameters(self) -> int:

@@ -113,10 +113,13 @@ def quick_foreground_iou(model: GNet, data: GNetDataset, count: int) -> float:
 
 def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd",
           config: TrainConfig = TrainConfig(), gnet_config: GNetConfig | None = None,
-          progress: bool = True, log=print, split_by_category: bool = False) -> list[dict]:
+          progress: bool = True, log=print, split_by_category: bool = False,
+          init: str | pathlib.Path | None = None) -> list[dict]:
     """Trains a GNet on the set at ``data`` and saves it to ``out`` (resuming from ``out``.ckpt
     when present). Returns the per-epoch history (dicts of floats: the joint epochs', then the
-    classifier stage's). ``split_by_category`` applies to the default ``gnet_config``."""
+    classifier stage's). ``split_by_category`` applies to the default ``gnet_config``; ``init``
+    is a GNet weights file of the same networks to start from (fine-tuning) instead of random
+    weights."""
     gnet_config = model_config(input, split_by_category) if gnet_config is None else gnet_config
     if config.epochs < 1 or config.batch_size < 1:
         raise InputError(f"--epochs and --batch-size must be >= 1, got {config.epochs}, {config.batch_size}")
@@ -141,7 +144,8 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
     total_steps = steps_per_epoch * config.epochs
     ckpt_path = checkpoint_path(out)
     history, start_epoch = [], 0
-    settings = {"model": asdict(gnet_config), "train": asdict(config), "images": len(train_set)}
+    settings = {"model": asdict(gnet_config), "train": asdict(config), "images": len(train_set),
+                "init": None if init is None else pathlib.Path(init).name}
     if ckpt_path.is_file():
         try:
             ckpt = torch.load(ckpt_path, map_location="cpu", weights_only=True)
@@ -154,6 +158,12 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, input: str = "rgbd"
         optimizer.load_state_dict(ckpt["optimizer"])
         history, start_epoch = ckpt["history"], ckpt["epoch"]
         log(f"resuming from {ckpt_path} after epoch {start_epoch}")
+    elif init is not None:
+        start = GNet.load(init)
+        if (start.config.segnet, start.config.classifier) != (gnet_config.segnet, gnet_config.classifier):
+            raise InputError(f"{init}: its SegNet or classifier differs from the network being trained")
+        model.load_state_dict(start.state_dict())
+        log(f"starting from the weights of {init}")
     model.train()
     for epoch in range(start_epoch, config.epochs):
         t0 = time.time()
@@ -294,11 +304,12 @@ def finetune_classifier(model: GNet, data: str | pathlib.Path, config: TrainConf
 def _comparable(settings: dict) -> dict:
     """The settings a resumed run must share with the checkpoint's: all but the epoch count
     (a run may be extended by more epochs), the classifier stage's (it runs after them) and the
-    model's inference-only options (how
-    clusters are taken, ``split_by_category``), which do not change what is trained."""
+    model's inference-only options (how clusters are taken, ``split_by_category``), which do not
+    change what is trained. (Checkpoints from before ``init`` existed have none.)"""
     model = {k: v for k, v in settings["model"].items() if k != "split_by_category"}
     later = ("epochs", "classifier_epochs", "classifier_lr", "classifier_batch_size", "min_cluster_overlap")
-    return {**settings, "model": model, "train": {k: v for k, v in settings["train"].items() if k not in later}}
+    return {"init": None, **settings, "model": model,
+            "train": {k: v for k, v in settings["train"].items() if k not in later}}
 
 
 def _jsonable(x):
