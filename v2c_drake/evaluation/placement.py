@@ -32,19 +32,34 @@ def _tilt(X_W: RigidTransform) -> float:
     return math.acos(float(np.clip(X_W.rotation().matrix()[2, 2], -1.0, 1.0)))
 
 
+def _lowest_below_centre(obj: str, R_TO: np.ndarray) -> float:
+    """How far the lowest point of object ``obj`` lies below its centre along the target's z,
+    for the object turned by ``R_TO``: a block as a cube (its support function), a fruit as an
+    ellipsoid of its footprint radius and half its height (m)."""
+    c = labels.category(obj)
+    z_in_object = R_TO[2, :]  # the target's z axis in the object's frame
+    if c.kind == "block":
+        return float(np.abs(z_in_object).sum() * c.height / 2)
+    semi_axes = np.array([c.footprint_radius, c.footprint_radius, c.height / 2])
+    return float(np.linalg.norm(z_in_object * semi_axes))
+
+
 def judge_placement(obj: str, X_WO: RigidTransform, target: str, X_WT: RigidTransform) -> Verdict:
     """Does object ``obj`` (category name) at X_WO rest on/in ``target`` (category) at X_WT?
 
     On a block: the object's base within HEIGHT_TOLERANCE of the block's top and its centre over
     the block's footprint. On a plate: its base on the plate's base, inside the rim. Into a cup:
-    its centre inside the cup's wall and below the rim.
+    its centre inside the cup's wall and below the rim. "Base" is the object's lowest point
+    (``_lowest_below_centre``), so an object lying on its side or upside down (an apple that
+    rolled over on the plate, a pear on its side) rests on its support as well as an upright one.
     """
     target_category = labels.category(target)
     if _tilt(X_WT) > MAX_TILT:
         return Verdict(False, f"the {target} was knocked over")
-    p_TO = X_WT.inverse() @ X_WO.translation()  # the object's origin in the target's frame
-    horizontal = float(np.hypot(p_TO[0], p_TO[1]))
-    height = float(p_TO[2])
+    X_TO = X_WT.inverse() @ X_WO
+    p_TC = X_TO @ np.array([0.0, 0.0, labels.category(obj).height / 2])  # the object's centre
+    horizontal = float(np.hypot(p_TC[0], p_TC[1]))
+    height = float(p_TC[2]) - _lowest_below_centre(obj, X_TO.rotation().matrix())  # its base
     if target_category.kind == "block":
         top, reach = target_category.support_height, target_category.footprint_radius
     elif target_category.kind == "plate":
