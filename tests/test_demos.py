@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from v2c_drake.cli import main
-from v2c_drake.cnet.maskers import GroundTruthMasker, clip_colour_masks
+from v2c_drake.cnet.maskers import GroundTruthMasker
+from v2c_drake.gnet.colour_mask import colour_mask
 from v2c_drake.cnet.vdm import video_difference_map, vdm_energy
 from v2c_drake.commands import parse
 from v2c_drake.data.iit_v2c import read_annotations
@@ -58,7 +59,8 @@ def test_moved_object_moved_and_wait_vdm_is_empty(dataset):
             assert (first == k).any() and (last == k).any()
             assert ((first == k) != (last == k)).sum() > 20  # its mask moved
         frames, _ = read_video(dataset / "clips" / f"{record['clip_id']}.mp4")
-        masks = clip_colour_masks(frames[0], frames[-1], GroundTruthMasker(first, last))
+        masker = GroundTruthMasker(first, last)
+        masks = [colour_mask(f, masker.object_mask(f, w)) for f, w in ((frames[0], "first"), (frames[-1], "last"))]
         energies.append(vdm_energy(video_difference_map(*masks)))
     assert energies[0] > 0.002
     assert energies[1] < 0.0005

@@ -1,8 +1,8 @@
 """Object masks for the VDM: GNet-RGB's segmentation (the paper), or the renderer's ground truth.
 
-``clip_colour_masks(first_frame, last_frame, masker)`` is the one way to get the two colour masks
-(paper eq. 2) whose difference is the VDM (``vdm.video_difference_map``). A masker maps one
-frame to an HxW bool object mask:
+A masker maps one frame to an HxW bool object mask; the colour masks of a clip's first and last
+frame (paper eq. 2) are made from them by ``vdm.vdm_views`` (and the VDM by
+``vdm.video_difference_map``):
 
 - ``GNetMasker``: ``GNet.detect(rgb).object_mask`` of GNet-RGB. The demo camera sees the table
   from higher up and with a wider lens than the robot camera GNet was trained on, so the frame is
@@ -20,7 +20,6 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from v2c_drake.gnet.colour_mask import colour_mask
 from v2c_drake.scenario import DEFAULT_SCENARIO, REPO_ROOT, load_scenario
 
 GNET_RGB_WEIGHTS = REPO_ROOT / "models" / "weights" / "gnet_rgb.pt"
@@ -34,13 +33,6 @@ class Masker(Protocol):
         """HxW bool mask of every object in ``rgb`` (HxWx3 uint8); ``which`` is ``first`` or
         ``last``, the frame's place in the clip."""
         ...
-
-
-def clip_colour_masks(first_frame: np.ndarray, last_frame: np.ndarray,
-                      masker: Masker) -> tuple[np.ndarray, np.ndarray]:
-    """The colour masks (HxWx3 uint8, eq. 2) of a clip's first and last frame."""
-    return (colour_mask(first_frame, masker.object_mask(first_frame, "first")),
-            colour_mask(last_frame, masker.object_mask(last_frame, "last")))
 
 
 class GroundTruthMasker:
