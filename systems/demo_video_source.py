@@ -9,7 +9,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
-from v2c_drake.synth.demos import read_video
+from v2c_drake.video import read_video
 
 
 class DemoVideoSource(LeafSystem):

@@ -32,7 +32,7 @@ def test_frame_at_time_and_clip_done():
 
 
 def test_from_file_plays_a_video(tmp_path):
-    from v2c_drake.synth.demos import write_video
+    from v2c_drake.video import write_video
 
     frames = np.full((7, 16, 16, 3), 120, np.uint8)
     write_video(tmp_path / "c.mp4", frames, fps=15)

@@ -28,6 +28,7 @@ from v2c_drake.evaluation.placement import judge_placement
 from v2c_drake.io import write_text_atomic
 from v2c_drake.scenario import REPO_ROOT, Scenario, resolve_placements
 from v2c_drake.synth import demos
+from v2c_drake.video import read_video
 
 SETTLE_S = 1.0  # simulated time after the plan ends, before the outcome is judged
 EXECUTION_LIMIT_S = 40.0  # a plan that has not ended this long after the clip is a failure
@@ -112,7 +113,7 @@ def demonstration_clip(scenario: Scenario, index: int
     video = scenario.demonstrations[index].video
     if video:
         path = pathlib.Path(video)
-        frames, fps = demos.read_video(path if path.exists() else REPO_ROOT / path)
+        frames, fps = read_video(path if path.exists() else REPO_ROOT / path)
         return frames, fps, None
     clip = demos.render_demo(demo_spec_for(scenario, index), scenario.demo_camera)
     return clip.frames, float(demos.FPS), (clip.first_instances, clip.last_instances)

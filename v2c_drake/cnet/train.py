@@ -41,7 +41,8 @@ from v2c_drake.data.iit_v2c import Clip, read_annotations
 from v2c_drake.errors import InputError
 from v2c_drake.io import atomic_path
 from v2c_drake.scenario import REPO_ROOT
-from v2c_drake.synth.demos import clip_record, instance_masks, read_video
+from v2c_drake.synth.demos import clip_record, instance_masks
+from v2c_drake.video import read_video
 
 WEIGHTS_DIR = REPO_ROOT / "models" / "weights"
 DEFAULT_ENCODER = WEIGHTS_DIR / "frame_encoder.pt"
@@ -89,10 +90,12 @@ def clip_inputs(data: pathlib.Path, clip: Clip, masker_name: str,
 def video_inputs(frames: np.ndarray, masker, num_frames: int = 30) -> tuple[np.ndarray, np.ndarray]:
     """Sampled frames (T, H, W, 3) and VDM views (2, S, S, 3) of a whole video's frames
     (T, H, W, 3), object masks of the first and last frame from ``masker``."""
-    sampled = frames[uniform_frame_indices(len(frames), num_frames)]
-    first, last = frames[0], frames[-1]
-    return sampled, vdm_views(first, last, masker.object_mask(first, "first"),
-                              masker.object_mask(last, "last"))
+    return frames[uniform_frame_indices(len(frames), num_frames)], clip_views(frames[0], frames[-1], masker)
+
+
+def clip_views(first: np.ndarray, last: np.ndarray, masker) -> np.ndarray:
+    """``vdm.vdm_views`` (2, S, S, 3) of a clip's first and last frame, masks from ``masker``."""
+    return vdm_views(first, last, masker.object_mask(first, "first"), masker.object_mask(last, "last"))
 
 
 def encode_clip(extractor, sampled: np.ndarray, views: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
@@ -193,9 +196,8 @@ def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, se
                                            replace=False), rng.integers(len(frames), size=1)])
         first, last = (instance_masks(data, clip.clip_id) if masker_name == "ground_truth"
                        else (None, None))
-        masker = make_masker(masker_name, first, last)
-        a, b = frames[clip.first_frame], frames[clip.last_frame]
-        views = vdm_views(a, b, masker.object_mask(a, "first"), masker.object_mask(b, "last"))
+        views = clip_views(frames[clip.first_frame], frames[clip.last_frame],
+                           make_masker(masker_name, first, last))
         turned = [np.rot90(v if k % 2 == 0 else v[::-1], k) for v in views for k in range(4)]
         x = torch.cat([frames_to_tensor(frames[picks], size), frames_to_tensor(np.stack(turned), size)])
         images.append((x * 255).round().to(torch.uint8))  # (n, 3, S, S)

@@ -30,6 +30,7 @@ Units and conventions a caller must know:
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 from dataclasses import asdict, dataclass, field
@@ -146,8 +147,7 @@ def table_height_map(depth: np.ndarray) -> np.ndarray:
 
     The table is a plane, so its inverse depth is affine in the pixel coordinates. It is fitted
     by least squares (on a grid of every ``FIT_STRIDE``-th pixel) to the pixels within
-    ``TABLE_START_M`` of the median depth (the table fills
-    most of the view), then twice more to the pixels within ``TABLE_INLIER_M`` of the last fit,
+    ``TABLE_START_M`` of the median depth (the table fills most of the view), then twice more to the pixels within ``TABLE_INLIER_M`` of the last fit,
     so neither the objects on it nor the floor past its edge move it. The height is the table's
     depth minus the pixel's (along the optical axis: for a camera looking down, the height).
     Fewer than 3 valid pixels: all 0."""
@@ -277,14 +277,22 @@ class GNet(nn.Module):
         total = seg_loss + cls_loss
         return total, {"total": total.item(), "seg": seg_loss.item(), "cls": cls_loss.item()}
 
+    @contextlib.contextmanager
+    def _evaluating(self):
+        """Eval mode for the block, the module's training flag restored afterwards."""
+        was_training = self.training
+        self.eval()
+        try:
+            yield
+        finally:
+            self.train(was_training)
+
     @torch.no_grad()
     def segment(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> tuple[np.ndarray, list[Cluster]]:
         """The object mask (HxW bool) of one image and its clusters (noise dropped), at the
         image's full size; rgb HxWx3 uint8, depth HxW float32 metres (None for "rgb"). Runs in
         eval mode (the module's training flag is restored afterwards)."""
-        was_training = self.training
-        self.eval()
-        try:
+        with self._evaluating():
             H, W = rgb.shape[:2]
             x = self.preprocess(rgb, depth)[None]  # (1, C, h, w)
             logits = self.segnet(x)  # (1, K, h, w)
@@ -297,8 +305,6 @@ class GNet(nn.Module):
                 pred = np.where(object_mask, probs[1:].max(0).indices.numpy() + 1, 0)
                 return object_mask, find_clusters_by_label(pred, min_px)
             return object_mask, find_clusters(object_mask, min_px)
-        finally:
-            self.train(was_training)
 
     def crops(self, rgb: np.ndarray, clusters: list[Cluster]) -> torch.Tensor:
         """The classifier's inputs (N, 3, S, S) for the clusters of one rgb image."""
@@ -314,12 +320,8 @@ class GNet(nn.Module):
         object_mask, clusters = self.segment(rgb, depth)
         grasps = []
         if clusters:
-            was_training = self.training
-            self.eval()
-            try:
+            with self._evaluating():
                 scores, classes = self.classifier(self.crops(rgb, clusters)).softmax(-1).max(-1)  # (N,), (N,)
-            finally:
-                self.train(was_training)
             labelled = [(c, CATEGORY_NAMES[k], float(s)) for c, k, s in zip(clusters, classes.tolist(), scores.tolist())]
             if self.config.split_by_category:
                 labelled = merge_touching_pieces(labelled, scaled_min_cluster_pixels(*rgb.shape[:2]))

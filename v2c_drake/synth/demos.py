@@ -54,7 +54,7 @@ from v2c_drake.io import atomic_path, write_bytes_atomic, write_text_atomic
 from v2c_drake.scenario import (DEFAULT_SCENARIO, ObjectConfig, ObjectPlacement, PlacementRegion,
                                 Scenario, load_scenario, package_map, resolve_placements)
 from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone
-from v2c_drake.video import read_video, write_video  # noqa: F401 - part of this module's API
+from v2c_drake.video import write_video
 
 FPS = 15
 DURATION_S = (3.0, 6.0)
