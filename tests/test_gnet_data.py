@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from v2c_drake.cli import main
-from v2c_drake.data.gnet_dataset import GNetDataset, collate, dataset_indices
+from v2c_drake.data.gnet_dataset import dataset_indices
+from v2c_drake.gnet.train import GNetDataset, collate
 from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet, GNetConfig

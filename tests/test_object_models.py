@@ -200,3 +200,23 @@ def test_generated_files_are_up_to_date():
         [sys.executable, str(MODELS / "objects" / "generate.py"), "--check"], capture_output=True, text=True
     )
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.1])
+def test_visual_sdf_keeps_the_visuals_scaled_and_drops_the_collisions(scale):
+    """The data generators' render-only copies: same body and visual shapes (times ``scale``),
+    renamed, no proximity geometry."""
+    from v2c_drake.synth.visual_sdf import TABLE, object_sdf, visual_sdf
+
+    builder, plant, scene_graph, parser = _world(with_table=False)
+    (full,) = parser.AddModels(url=category("apple").model_url)
+    (visual,) = parser.AddModelsFromString(object_sdf("apple", "apple_copy", scale), "sdf")
+    (table,) = parser.AddModelsFromString(visual_sdf(TABLE, "table_copy"), "sdf")
+    plant.Finalize()
+    assert plant.GetModelInstanceName(visual) == "apple_copy"
+    body, copy = plant.GetBodyByName("body", full), plant.GetBodyByName("body", visual)
+    assert _geometry(plant, scene_graph, copy, Role.kProximity) == []
+    assert _geometry(plant, scene_graph, plant.GetBodyByName("table_top", table), Role.kProximity) == []
+    assert len(_geometry(plant, scene_graph, plant.GetBodyByName("table_top", table), Role.kPerception)) == 5
+    top = lambda b: _top(plant, scene_graph, b, RigidTransform(), Role.kPerception)
+    assert top(copy) == pytest.approx(scale * top(body), rel=1e-6)

@@ -1,4 +1,5 @@
-"""The GNet data set on disk (written by `v2c data gnet`), and its torch reader.
+"""The GNet data set on disk: written by `v2c data gnet`, read by ``Example`` (the training
+batches are made by ``gnet.train.GNetDataset``).
 
 Layout: one directory, five files per image ``NNNNNN`` (the image index, 6 digits):
 
@@ -34,12 +35,10 @@ import pathlib
 
 import cv2
 import numpy as np
-import torch
 
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.colour_mask import classifier_input, mask_box
+from v2c_drake.gnet.colour_mask import mask_box
 from v2c_drake.gnet.grasp import Grasp, scaled_min_cluster_pixels
-from v2c_drake.gnet.model import GNetConfig, preprocess, segmentation_target
 from v2c_drake.io import atomic_path, write_text_atomic
 from v2c_drake.labels import category
 
@@ -61,9 +60,14 @@ def is_complete(root: pathlib.Path, index: int) -> bool:
     return stem(root, index).with_suffix(".json").is_file()
 
 
+# zlib level 1 with run-length matching: on these images faster to write than plain level 1
+# (8.7 against 12.6 ms for a 480x360 colour image) and smaller (234 against 280 KB)
+PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+
+
 def _write_png(path: pathlib.Path, image: np.ndarray) -> None:
     with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), image, [cv2.IMWRITE_PNG_COMPRESSION, 1]):
+        if not cv2.imwrite(str(tmp), image, PNG_OPTIONS):
             raise OSError(f"could not write {path}")
 
 
@@ -144,58 +148,3 @@ def dataset_indices(root: str | pathlib.Path, split: str = "all") -> list[int]:
         raise InputError(f"{root}: no complete GNet images in split {split!r}; "
                          f"make some with `v2c data gnet --out {root} --images N`")
     return indices
-
-
-class GNetDataset(torch.utils.data.Dataset):
-    """Training examples for ``GNet.loss``: item i is a dict with "image" (C, h, w), "seg_target"
-    (h, w), "crops" (n, 3, S, S) and "crop_labels" (n,), for the n visible objects (see
-    ``Example.visible_objects``); batch them with ``collate``.
-
-    ``cache=True`` keeps every item in memory after its first read, compactly (image float16,
-    target and crops uint8: about 0.5 MB an image), so later epochs skip PNG decoding.
-    """
-
-    def __init__(self, root: str | pathlib.Path, config: GNetConfig, split: str = "train",
-                 cache: bool = False):
-        self.root = pathlib.Path(root)
-        self.config = config
-        self.indices = dataset_indices(self.root, split)
-        self._cache: dict[int, dict] | None = {} if cache else None
-
-    def __len__(self) -> int:
-        return len(self.indices)
-
-    def __getitem__(self, i: int) -> dict:
-        if self._cache is None:
-            return self._load(i)
-        if i not in self._cache:
-            item = self._load(i)
-            self._cache[i] = {"image": item["image"].half(), "seg_target": item["seg_target"].to(torch.uint8),
-                              "crops": item["crops"].mul(255).round().to(torch.uint8),
-                              "crop_labels": item["crop_labels"]}
-        item = self._cache[i]
-        return {"image": item["image"].float(), "seg_target": item["seg_target"].long(),
-                "crops": item["crops"].float().div_(255), "crop_labels": item["crop_labels"]}
-
-    def _load(self, i: int) -> dict:
-        ex = Example(self.root, self.indices[i])
-        c = self.config
-        size = c.classifier.input_size
-        objects = ex.visible_objects()
-        crops = [classifier_input(ex.rgb, ex.instances == o["instance"], size) for o in objects]
-        return {
-            "image": preprocess(ex.rgb, ex.depth, input=c.input, resolution=c.resolution),
-            "seg_target": segmentation_target(ex.classes, c.segnet.num_classes, c.resolution),
-            "crops": torch.stack(crops) if crops else torch.zeros(0, 3, size, size),
-            "crop_labels": torch.tensor([o["class_index"] - 1 for o in objects], dtype=torch.long),
-        }
-
-
-def collate(items: list[dict]) -> dict:
-    """A list of ``GNetDataset`` items -> the batch dict ``GNet.loss`` takes."""
-    return {
-        "images": torch.stack([it["image"] for it in items]),
-        "seg_target": torch.stack([it["seg_target"] for it in items]),
-        "crops": torch.cat([it["crops"] for it in items]),
-        "crop_labels": torch.cat([it["crop_labels"] for it in items]),
-    }

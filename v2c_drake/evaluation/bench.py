@@ -40,14 +40,14 @@ def gnet_ms() -> float:
 
 
 def synth_images_per_s() -> float:
-    """Synthetic GNet images rendered and written per second, one process."""
+    """Synthetic GNet images rendered and written per second, one worker process per core."""
     from v2c_drake.synth.gnet_scenes import synth_images_per_s as measure
 
     return measure()
 
 
 def synth_clips_per_s() -> float:
-    """Synthetic demonstration clips rendered and written per second, one process."""
+    """Synthetic demonstration clips rendered and written per second, one worker process per core."""
     from v2c_drake.synth.demos import synth_clips_per_s as measure
 
     return measure()

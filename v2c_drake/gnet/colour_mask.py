@@ -14,7 +14,6 @@ import math
 
 import cv2
 import numpy as np
-import torch
 
 from v2c_drake.gnet.grasp import Grasp, rectangle_corners
 
@@ -32,10 +31,11 @@ def colour_mask(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
 def mask_box(mask: np.ndarray) -> Box:
     """Axis-aligned bounding box (x, y, w, h) of a mask's nonzero pixels (centre and size, the
     size counting whole pixels); ValueError if the mask is empty."""
-    rows, cols = np.nonzero(mask)
+    mask = np.asarray(mask) != 0
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     if rows.size == 0:
         raise ValueError("empty mask has no bounding box")
-    x0, x1, y0, y1 = cols.min(), cols.max(), rows.min(), rows.max()
+    x0, x1, y0, y1 = cols[0], cols[-1], rows[0], rows[-1]
     return ((x0 + x1) / 2, (y0 + y1) / 2, float(x1 - x0 + 1), float(y1 - y0 + 1))
 
 
@@ -74,10 +74,11 @@ def square_resize(image: np.ndarray, size: int) -> np.ndarray:
     return out
 
 
-def classifier_input(rgb: np.ndarray, mask_of_one_cluster: np.ndarray, size: int = 64, pad: int = 2) -> torch.Tensor:
+def classifier_input(rgb: np.ndarray, mask_of_one_cluster: np.ndarray, size: int = 64, pad: int = 2) -> "torch.Tensor":
     """The classifier's input for one object: the colour mask of its cluster (HxW mask on the
     HxWx3 uint8 image it came from) cropped at the cluster's bounding box (+ ``pad`` pixels),
     resized keeping aspect and padded to a square. Returns float32 (3, size, size) in [0, 1]."""
+    import torch  # here, so that the data writer (mask_box only) runs without loading torch
     box = mask_box(mask_of_one_cluster)
     crop = colour_mask(crop_box(rgb, box, pad), crop_box(mask_of_one_cluster, box, pad))  # (h, w, 3)
     square = square_resize(np.ascontiguousarray(crop), size)  # (size, size, 3) uint8

@@ -131,16 +131,24 @@ def find_clusters(
     mask = np.asarray(mask)
     if mask.ndim != 2:
         raise ValueError(f"mask must be HxW, got shape {mask.shape}")
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(
-        (mask != 0).astype(np.uint8), connectivity=8
-    )
+    mask = mask != 0
+    # connected components of the mask's bounding window only (objects are small in the image)
+    rows_set, cols_set = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows_set.size == 0:
+        return []
+    r0, c0 = int(rows_set[0]), int(cols_set[0])
+    window = mask[r0 : rows_set[-1] + 1, c0 : cols_set[-1] + 1]
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(window.astype(np.uint8), connectivity=8)
     clusters = []
     for i in range(1, n):
         x0, y0, w, h, area = (int(v) for v in stats[i])
         if area < min_cluster_pixels:
             continue
-        cluster_mask = labels == i
-        rows, cols = np.nonzero(cluster_mask[y0 : y0 + h, x0 : x0 + w])
+        in_window = labels[y0 : y0 + h, x0 : x0 + w] == i
+        x0, y0 = x0 + c0, y0 + r0  # window -> image pixels
+        cluster_mask = np.zeros(mask.shape, bool)
+        cluster_mask[y0 : y0 + h, x0 : x0 + w] = in_window
+        rows, cols = np.nonzero(in_window)
         points = np.column_stack([cols + x0, rows + y0])
         grasp = _rect_to_grasp(points, label=label)
         clusters.append(Cluster(grasp, cluster_mask, area, (x0, y0, w, h)))

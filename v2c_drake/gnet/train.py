@@ -43,9 +43,9 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from v2c_drake.data.gnet_dataset import Example, GNetDataset, collate, dataset_indices
+from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig
+from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SegNetConfig
 from v2c_drake.io import atomic_path
 from v2c_drake.gnet.colour_mask import classifier_input
@@ -93,6 +93,61 @@ def _lr(peak: float, warmup: int, step: int, total: int) -> float:
         return peak * (step + 1) / warmup
     progress = (step - warmup) / max(1, total - warmup)
     return peak * 0.5 * (1 + math.cos(math.pi * min(1.0, progress)))
+
+
+class GNetDataset(torch.utils.data.Dataset):
+    """Training examples for ``GNet.loss``: item i is a dict with "image" (C, h, w), "seg_target"
+    (h, w), "crops" (n, 3, S, S) and "crop_labels" (n,), for the n visible objects (see
+    ``Example.visible_objects``); batch them with ``collate``.
+
+    ``cache=True`` keeps every item in memory after its first read, compactly (image float16,
+    target and crops uint8: about 0.5 MB an image), so later epochs skip PNG decoding.
+    """
+
+    def __init__(self, root: str | pathlib.Path, config: GNetConfig, split: str = "train",
+                 cache: bool = False):
+        self.root = pathlib.Path(root)
+        self.config = config
+        self.indices = dataset_indices(self.root, split)
+        self._cache: dict[int, dict] | None = {} if cache else None
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __getitem__(self, i: int) -> dict:
+        if self._cache is None:
+            return self._load(i)
+        if i not in self._cache:
+            item = self._load(i)
+            self._cache[i] = {"image": item["image"].half(), "seg_target": item["seg_target"].to(torch.uint8),
+                              "crops": item["crops"].mul(255).round().to(torch.uint8),
+                              "crop_labels": item["crop_labels"]}
+        item = self._cache[i]
+        return {"image": item["image"].float(), "seg_target": item["seg_target"].long(),
+                "crops": item["crops"].float().div_(255), "crop_labels": item["crop_labels"]}
+
+    def _load(self, i: int) -> dict:
+        ex = Example(self.root, self.indices[i])
+        c = self.config
+        size = c.classifier.input_size
+        objects = ex.visible_objects()
+        crops = [classifier_input(ex.rgb, ex.instances == o["instance"], size) for o in objects]
+        return {
+            "image": preprocess(ex.rgb, ex.depth, input=c.input, resolution=c.resolution),
+            "seg_target": segmentation_target(ex.classes, c.segnet.num_classes, c.resolution),
+            "crops": torch.stack(crops) if crops else torch.zeros(0, 3, size, size),
+            "crop_labels": torch.tensor([o["class_index"] - 1 for o in objects], dtype=torch.long),
+        }
+
+
+def collate(items: list[dict]) -> dict:
+    """A list of ``GNetDataset`` items -> the batch dict ``GNet.loss`` takes."""
+    return {
+        "images": torch.stack([it["image"] for it in items]),
+        "seg_target": torch.stack([it["seg_target"] for it in items]),
+        "crops": torch.cat([it["crops"] for it in items]),
+        "crop_labels": torch.cat([it["crop_labels"] for it in items]),
+    }
 
 
 @torch.no_grad()

@@ -4,8 +4,9 @@ Each clip is one seeded draw (``sample_demo(seed, index)``): 3-8 objects of the 
 (repeats allowed, so look-alikes abound) placed on the table by ``scenario.resolve_placements``,
 a command of the grammar, a skin tone, the demo camera's pose jittered by a few cm/deg, and
 random directional lights. ``render_demo`` builds the scene as a MultibodyPlant + SceneGraph
-without a robot (table, objects, the hand of ``synth.hand``; every body is free and posed per
-frame with ``SetFreeBodyPose``, nothing is simulated) and renders it with
+without a robot (table and objects as ``synth.visual_sdf`` models, the hand of ``synth.hand``;
+every body is free and posed per frame with ``SetFreeBodyPose``, nothing is simulated) and
+renders it with
 ``QueryObject.RenderColorImage`` from the scenario's ``demo_camera`` at 15 fps, cropped to the
 central square.
 
@@ -52,8 +53,9 @@ from v2c_drake.data.iit_v2c import Clip, write_annotations
 from v2c_drake.errors import InputError
 from v2c_drake.io import atomic_path, write_bytes_atomic, write_text_atomic
 from v2c_drake.scenario import (DEFAULT_SCENARIO, ObjectConfig, ObjectPlacement, PlacementRegion,
-                                Scenario, load_scenario, package_map, resolve_placements)
+                                Scenario, load_scenario, resolve_placements)
 from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone
+from v2c_drake.synth.visual_sdf import TABLE, object_sdf, visual_sdf
 from v2c_drake.video import write_video
 
 FPS = 15
@@ -64,7 +66,6 @@ NUM_OBJECTS = (3, 8)
 REGION = PlacementRegion(x=[0.30, 0.75], y=[-0.35, 0.35], yaw_deg=[-180.0, 180.0])
 MIN_COLOUR_DISTANCE = 0.25  # max-channel distance of object and target colours (linear RGB)
 ENTRY_Y = 0.80  # |world y| (m) of the palm where the hand enters and leaves, out of view
-TABLE_URL = "package://v2c_drake_models/table/table.sdf"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -289,13 +290,11 @@ def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
     scene_graph.AddRenderer(camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams(
         lights=lights, default_clear_color=list(camera.background.rgba[:3]))))
     parser = Parser(plant)
-    parser.package_map().AddMap(package_map())
-    (table,) = parser.AddModels(url=TABLE_URL)
+    (table,) = parser.AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
     bodies = []
     for placement in spec.placements:
-        parser.SetAutoRenaming(True)
-        (instance,) = parser.AddModels(url=labels.category(placement.category).model_url)
+        (instance,) = parser.AddModelsFromString(object_sdf(placement.category, placement.name), "sdf")
         bodies.append(plant.GetBodyByName("body", instance))
     hand = add_hand(plant, np.array(spec.skin_rgba), right=spec.hand == "righthand")
     plant.Finalize()
@@ -319,9 +318,10 @@ def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
     keys, X_PO, X_WO1 = demo_keyframes(spec, hand)
     intr = color_camera.core().intrinsics()
     X_CW = spec.X_WC.inverse()
-    frames, visible = [], []
+    n, side = spec.num_frames, min(intr.width(), intr.height())
+    frames = np.empty((n, side, side, 3), np.uint8)  # filled in place: no copy of the clip at the end
+    visible = []
     first = last = None
-    n = spec.num_frames
     for i in range(n):
         X_WP, closure, holding, released = _interpolate(keys, i / (n - 1))
         poses = hand_body_poses(hand, X_WP, closure)
@@ -332,14 +332,14 @@ def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
             plant.SetFreeBodyPose(plant_context, moved_body, X_WO)
         query = scene_graph.get_query_output_port().Eval(sg_context)
         rgb = query.RenderColorImage(color_camera, world, spec.X_WC).data[:, :, :3]
-        frames.append(_square(rgb))
+        frames[i] = _square(rgb)
         if i in (0, n - 1):
             label = query.RenderLabelImage(color_camera, world, spec.X_WC).data[:, :, 0]
             label = np.where((label >= 0) & (label < len(label_to_instance)), label, 0)
             inst = _square(label_to_instance[label])
             first, last = (inst, last) if i == 0 else (first, inst)
         visible.append(_in_view(poses, X_CW, intr))
-    return DemoClip(spec, np.stack(frames), first, last, visible)
+    return DemoClip(spec, frames, first, last, visible)
 
 
 def _in_view(poses: dict[str, RigidTransform], X_CW: RigidTransform, intr) -> bool:

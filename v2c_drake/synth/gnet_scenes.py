@@ -5,10 +5,9 @@ diagram per image. A batch (``SceneBatch``) holds:
 
 - a pool of objects: every category of labels.py once, and ``POOL_EXTRA`` random categories a
   second time. Each pool object is uniformly scaled by its own factor in [0.9, 1.1] (object size
-  +-10% per batch). Scaling is done by rewriting the category's SDF text in memory (every pose
-  translation and every box size / radius / length / ellipsoid radius multiplied by the factor;
-  collision elements are dropped, only visuals are needed) and parsing the string, so no files
-  are written for the objects.
+  +-10% per batch), by parsing ``synth.visual_sdf.object_sdf``: the category's SDF text scaled
+  in memory, its collision elements dropped (only visuals are needed), so no files are written
+  for the objects.
 - the table top as our own visual box (the station's table spans x -0.35..1.05, y -0.6..0.6, top at
   z = 0) whose colour is random and, with probability 0.6, textured by a procedural PNG (noise,
   wood grain or tiles) written to a temporary directory and used as its ``diffuse_map``.
@@ -40,7 +39,6 @@ from __future__ import annotations
 
 import math
 import pathlib
-import re
 import tempfile
 from dataclasses import dataclass
 
@@ -57,8 +55,8 @@ from pydrake.systems.sensors import CameraConfig
 from v2c_drake import labels
 from v2c_drake.gnet.grasp import Grasp, grasps_from_instance_image
 from v2c_drake.scenario import DEFAULT_SCENARIO, TABLE_X, TABLE_Y, load_scenario
+from v2c_drake.synth.visual_sdf import object_sdf
 
-MODELS = pathlib.Path(__file__).resolve().parents[2] / "models" / "objects"
 POOL_EXTRA = 5  # categories present twice in a batch's pool
 SCALE_RANGE = (0.9, 1.1)  # per-object size factor, per batch
 OBJECTS_PER_IMAGE = (3, 10)  # inclusive
@@ -127,26 +125,6 @@ class RenderedImage:
     grasps: dict[int, Grasp]
 
 
-_SCALED_TAGS = re.compile(r"<(size|radius|length|radii)>([^<]*)</\1>")
-_POSE = re.compile(r"<pose>([^<]*)</pose>")
-_COLLISION = re.compile(r"<collision .*?</collision>", re.S)
-
-
-def scaled_sdf(category: str, scale: float, model_name: str) -> str:
-    """The category's SDF (visuals only) uniformly scaled by ``scale``, renamed ``model_name``."""
-    text = (MODELS / f"{category}.sdf").read_text()
-    text = _COLLISION.sub("", text)
-
-    def scale_numbers(s: str, n: int | None = None) -> str:
-        values = s.split()
-        k = len(values) if n is None else n
-        return " ".join([f"{float(v) * scale:.9g}" for v in values[:k]] + values[k:])
-
-    text = _SCALED_TAGS.sub(lambda m: f"<{m[1]}>{scale_numbers(m[2])}</{m[1]}>", text)
-    text = _POSE.sub(lambda m: f"<pose>{scale_numbers(m[1], 3)}</pose>", text)
-    return text.replace(f'<model name="{category}">', f'<model name="{model_name}">', 1)
-
-
 def table_texture(rng: np.random.Generator, base: np.ndarray, size: int = 256) -> np.ndarray:
     """A random procedural table texture (size x size x 3 uint8, RGB) around colour ``base``
     (linear RGB in [0, 1]): smooth noise, wood grain or tiles."""
@@ -194,7 +172,7 @@ class SceneBatch:
         parser = Parser(plant)
         self._bodies = []
         for k, (name, s) in enumerate(zip(names, self.scales)):
-            model = parser.AddModelsFromString(scaled_sdf(name, float(s), f"pool_{k}"), "sdf")[0]
+            model = parser.AddModelsFromString(object_sdf(name, f"pool_{k}", float(s)), "sdf")[0]
             self._bodies.append(plant.GetBodyByName("body", model))
         self._add_table(plant, rng)
         plant.Finalize()
