@@ -238,6 +238,23 @@ def test_vdm_views_show_the_moved_object_and_its_target():
     assert abs(rows.mean() - side // 2) <= 1 and abs(cols.mean() - side // 2) <= 1
 
 
+def test_vdm_views_ignore_changes_along_a_static_outline():
+    """A static plate whose outline changed colour between the frames (video-codec ringing at a
+    high-contrast edge; GNet's masks of two frames also differ there) must not pull the target
+    view away from the block that was stacked on."""
+    red, blue, plate = (217, 26, 26), (26, 77, 230), (40, 160, 60)
+    first, first_mask = _frame_and_mask([(red, (10, 10), 12), (blue, (20, 110), 16), (plate, (60, 20), 50)])
+    last, last_mask = _frame_and_mask([(blue, (20, 110), 16), (red, (22, 112), 12), (plate, (60, 20), 50)])
+    ring = np.zeros(first_mask.shape, bool)
+    ring[60:110, 20:70] = True
+    ring[61:109, 21:69] = False  # the plate's outermost pixel row, inside its mask
+    last[ring] = (70, 190, 90)
+    moved, target = vdm_views(first, last, first_mask, last_mask)
+    shown = lambda view, colour: int(np.all(view == colour, axis=2).sum())
+    assert shown(moved, red) == 12 * 12
+    assert shown(target, blue) == 16 * 16 and shown(target, plate) == 0
+
+
 def test_vdm_views_of_a_wait_clip_are_black():
     first, mask = _frame_and_mask([((217, 26, 26), (10, 10), 12), ((26, 77, 230), (60, 100), 16)])
     assert not vdm_views(first, first.copy(), mask, mask).any()

@@ -68,11 +68,16 @@ def vdm_views(first_frame: np.ndarray, last_frame: np.ndarray, first_mask: np.nd
     ``first_frame``/``last_frame``: (H, W, 3) uint8; ``first_mask``/``last_mask``: (H, W) bool
     object masks of them. With V = ``video_difference_map`` of their colour masks, a pixel is
     *vacated* where V is set, the first frame has an object and the last none, and *arrived*
-    where V is set and the last frame has an object. Each 8-connected segment of the first mask
-    goes to the moved view if more of its pixels were vacated than arrived at, to the target
-    view otherwise, if at least ``MIN_OVERLAP_PX`` (scaled to the frame) of them changed. A view
-    is the first frame's colour mask of its segments in an S x S square centred on their
-    centroid (zero outside the frame); all zero when no segment qualifies (a ``wait`` clip).
+    where V is set and the last frame has an object. The moved object's old place is the largest
+    8-connected region of the vacated pixels, its new place that of the arrived ones, each after
+    a 3x3 opening (``_main_region``): a static object's outline, which the two frames' masks
+    trace a pixel apart, and video-codec noise leave thin or scattered changes that must not
+    count (taking every changed segment let a plate's outline outweigh the block the object was
+    stacked on). Each 8-connected segment of the first mask goes to the moved view if more of
+    its pixels lie in the old place than in the new, to the target view otherwise, if at least
+    ``MIN_OVERLAP_PX`` (scaled to the frame) of them do. A view is the first frame's colour mask
+    of its segments in an S x S square centred on their centroid (zero outside the frame); all
+    zero when no segment qualifies (a ``wait`` clip).
     """
     first_mask, last_mask = np.asarray(first_mask, bool), np.asarray(last_mask, bool)
     H, W = first_mask.shape
@@ -81,17 +86,28 @@ def vdm_views(first_frame: np.ndarray, last_frame: np.ndarray, first_mask: np.nd
                          f"{last_mask.shape} must share one (H, W)")
     changed = video_difference_map(colour_mask(first_frame, first_mask),
                                    colour_mask(last_frame, last_mask), threshold).any(axis=2)
-    vacated, arrived = changed & first_mask & ~last_mask, changed & last_mask
+    old_place = _main_region(changed & first_mask & ~last_mask)
+    new_place = _main_region(changed & last_mask)
     count, segments = cv2.connectedComponents(first_mask.astype(np.uint8), connectivity=8)
     min_px = max(1, round(MIN_OVERLAP_PX * H * W / 240 ** 2))
     moved, target = np.zeros((H, W), bool), np.zeros((H, W), bool)
     for k in range(1, count):
         segment = segments == k
-        out, into = int((vacated & segment).sum()), int((arrived & segment).sum())
+        out, into = int((old_place & segment).sum()), int((new_place & segment).sum())
         if max(out, into) >= min_px:
             (moved if out > into else target)[segment] = True
     side = max(1, round(view_fraction * min(H, W)))
     return np.stack([_view(first_frame, m, side) for m in (moved, target)])
+
+
+def _main_region(pixels: np.ndarray) -> np.ndarray:
+    """The largest 8-connected region (H, W) bool of ``pixels`` after a 3x3 morphological
+    opening, which removes lines and specks under 3 pixels across; all False if none is left."""
+    opened = cv2.morphologyEx(pixels.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    count, regions, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+    if count < 2:
+        return np.zeros(pixels.shape, bool)
+    return regions == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
 
 
 def _view(frame: np.ndarray, mask: np.ndarray, side: int) -> np.ndarray:
