@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import torch
 import pytest
 
 from v2c_drake.cli import main
@@ -96,3 +97,17 @@ def test_gnet_masker_maps_masks_back_to_the_frame(tmp_path, monkeypatch):
     assert mask.shape == (240, 240) and mask.dtype == bool
     # the scaled frame is taller than 360 rows: its top and bottom rows fall outside GNet's view
     assert mask[120].all() and not mask[0].any() and not mask[-1].any()
+
+
+def test_feature_cache_is_reused_and_recomputed_when_its_key_changes(tiny, monkeypatch):
+    data, encoder, _ = tiny
+    first = train.extract_features(data, encoder, masker="ground_truth", progress=False)
+    cache = data / "features_ground_truth.pt"
+    stamp = cache.stat().st_mtime_ns
+    again = train.extract_features(data, encoder, masker="ground_truth", progress=False)
+    assert cache.stat().st_mtime_ns == stamp and torch.equal(again["vdm"], first["vdm"])
+    # e.g. the view code changed: the cached features are stale and are computed again
+    monkeypatch.setattr(train, "features_key", lambda *args: "another-key")
+    redone = train.extract_features(data, encoder, masker="ground_truth", progress=False)
+    assert cache.stat().st_mtime_ns != stamp and torch.equal(redone["vdm"], first["vdm"])
+    assert torch.load(cache, weights_only=True)["key"] == "another-key"

@@ -11,8 +11,8 @@ Three steps, each resumable:
    ``models/weights/frame_encoder.pt``.
 2. ``extract_features``: F(I_t) of the 30 uniformly sampled frames and F(V) (the two views'
    features side by side, ``encode_clip``) of every clip, by
-   the frozen encoder, cached once in ``DIR/features_<masker>.pt`` (with the encoder's digest;
-   a different encoder recomputes it).
+   the frozen encoder, cached once in ``DIR/features_<masker>.pt`` (with ``features_key``: a
+   different encoder, view code or GNet-RGB recomputes it).
 3. ``train_caption_model``: CNet (``--model cnet``) or V2C (``--model v2c``) by teacher forcing
    on the cached features (AdamW, weight decay 0.01, the learning rate falling from ``lr`` to 0
    on a cosine over the epochs), checkpointed every epoch to ``<out>.ckpt`` and resumed from there.
@@ -37,7 +37,8 @@ from tqdm import tqdm
 
 from v2c_drake import labels
 from v2c_drake.cnet.encoder import EncoderConfig, FrameEncoder, frames_to_tensor
-from v2c_drake.cnet.maskers import make_masker, resolve_masker_name
+from v2c_drake.cnet import vdm as vdm_module
+from v2c_drake.cnet.maskers import GNET_RGB_WEIGHTS, make_masker, resolve_masker_name
 from v2c_drake.cnet.model import CNet, model_config, uniform_frame_indices
 from v2c_drake.cnet.vdm import vdm_views
 from v2c_drake.commands import HANDS, PAD_ID, encode, parse
@@ -149,6 +150,16 @@ def load_encoder(path: str | pathlib.Path = DEFAULT_ENCODER) -> FrameEncoder:
 
 def _digest(path: pathlib.Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def features_key(encoder_path: pathlib.Path, masker_name: str) -> str:
+    """What cached clip features depend on besides the clips: the encoder's weights, the code
+    that cuts the VDM views (``cnet/vdm.py``) and, for the "gnet" masker, GNet-RGB's weights.
+    A change to any of them makes ``extract_features`` compute the features again."""
+    parts = [_digest(encoder_path), _digest(pathlib.Path(vdm_module.__file__))]
+    if masker_name == "gnet":
+        parts.append(_digest(GNET_RGB_WEIGHTS))
+    return "-".join(parts)
 
 
 def _frame_targets(record: dict, frame_index: int) -> tuple[np.ndarray, list[int]]:
@@ -264,19 +275,20 @@ def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = DEFAULT_EN
 def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path = DEFAULT_ENCODER,
                      masker: str = "auto", progress: bool = True, split: str = "all") -> dict:
     """{"clip_ids", "frames" (N, 30, D) float32, "vdm" (N, 2D) float32, "masker"} for the clips of
-    ``split``, cached in ``DIR/features_<masker>.pt``: a cache made by the same encoder that
-    holds every clip asked for is reused, anything else is recomputed."""
+    ``split``, cached in ``DIR/features_<masker>.pt``: a cache with the same ``features_key``
+    (encoder, masker weights, view code) that holds every clip asked for is reused, anything
+    else is recomputed."""
     data, encoder_path = pathlib.Path(data), pathlib.Path(encoder_path)
     masker_name = resolve_masker_name(masker)
     encoder = load_encoder(encoder_path)
-    digest = _digest(encoder_path)
+    key = features_key(encoder_path, masker_name)
     cache = data / f"features_{masker_name}.pt"
     clips = load_split(data, split)
     ids = [c.clip_id for c in clips]
     if cache.is_file():
         cached = torch.load(cache, map_location="cpu", weights_only=True)
         where = {cid: i for i, cid in enumerate(cached["clip_ids"])}
-        if cached["encoder"] == digest and all(cid in where for cid in ids):
+        if cached.get("key") == key and all(cid in where for cid in ids):
             rows = torch.tensor([where[cid] for cid in ids])
             return {"clip_ids": ids, "masker": masker_name,
                     "frames": cached["frames"][rows].float(), "vdm": cached["vdm"][rows].float()}
@@ -286,7 +298,7 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
         frame_features, vdm_features = encode_clip(extractor, *clip_inputs(data, clip, masker_name))
         frames_out.append(frame_features.half())  # (30, D)
         vdm_out.append(vdm_features.half())  # (2D,)
-    features = {"encoder": digest, "masker": masker_name, "clip_ids": ids,
+    features = {"key": key, "masker": masker_name, "clip_ids": ids,
                 "frames": torch.stack(frames_out), "vdm": torch.stack(vdm_out)}
     _save_torch(features, cache)
     return {"clip_ids": ids, "masker": masker_name, "frames": features["frames"].float(),
