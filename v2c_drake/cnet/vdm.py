@@ -90,12 +90,11 @@ def vdm_views(first_frame: np.ndarray, last_frame: np.ndarray, first_mask: np.nd
     new_place = _main_region(changed & last_mask)
     count, segments = cv2.connectedComponents(first_mask.astype(np.uint8), connectivity=8)
     min_px = max(1, round(MIN_OVERLAP_PX * H * W / 240 ** 2))
-    moved, target = np.zeros((H, W), bool), np.zeros((H, W), bool)
-    for k in range(1, count):
-        segment = segments == k
-        out, into = int((old_place & segment).sum()), int((new_place & segment).sum())
-        if max(out, into) >= min_px:
-            (moved if out > into else target)[segment] = True
+    out = np.bincount(segments[old_place], minlength=count)  # per segment: pixels in the old place
+    into = np.bincount(segments[new_place], minlength=count)  # and in the new place
+    counted = np.maximum(out, into) >= min_px
+    counted[0] = False  # the background
+    moved, target = (counted & (out > into))[segments], (counted & (out <= into))[segments]
     side = max(1, round(view_fraction * min(H, W)))
     return np.stack([_view(first_frame, m, side) for m in (moved, target)])
 

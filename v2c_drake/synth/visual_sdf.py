@@ -14,9 +14,9 @@ import functools
 import pathlib
 import re
 
-from v2c_drake.scenario import REPO_ROOT
+from v2c_drake.scenario import MODELS_PACKAGE_XML
 
-MODELS = REPO_ROOT / "models"
+MODELS = MODELS_PACKAGE_XML.parent
 OBJECTS = MODELS / "objects"  # <category>.sdf
 TABLE = MODELS / "table" / "table.sdf"
 
