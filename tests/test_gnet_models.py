@@ -10,7 +10,8 @@ from v2c_drake.errors import InputError
 from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
 from v2c_drake.gnet.colour_mask import classifier_input, colour_mask, crop_box, mask_box
 from v2c_drake.gnet.grasp import Grasp
-from v2c_drake.gnet.model import Detection, GNet, GNetConfig, preprocess, segmentation_target, table_height_map
+from v2c_drake.gnet.model import (Detection, GNet, GNetConfig, full_size_segmentation, preprocess,
+                                   segmentation_target, table_height_map)
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNet, SegNetConfig
 from v2c_drake.labels import CATEGORIES, CATEGORY_NAMES
 
@@ -264,3 +265,27 @@ def test_touching_pieces_with_one_label_merge_into_one_object():
     assert abs(whole.x - 39.5) < 1 and abs(whole.y - 39.5) < 1 and abs(whole.width - 40) < 1.5
     kept = merge_touching_pieces([(left, "red_block", 0.6), (right, "orange_block", 0.9)], 10)
     assert sorted(name for _, name, _ in kept) == ["orange_block", "red_block"]  # two objects
+
+
+@pytest.mark.parametrize("num_classes", [2, 18])
+@pytest.mark.parametrize("size", [(96, 128), (48, 64), (72, 96)])  # scale 2, 1, and 1.5 (no windows)
+def test_full_size_segmentation_is_the_upsampled_softmax(num_classes, size):
+    """Upsampling only near objects gives exactly the mask and categories of upsampling the
+    whole image: objects at the border, small ones, ones that fade out, and background."""
+    torch.manual_seed(num_classes)
+    h, w = 48, 64
+    logits = torch.randn(num_classes, h, w) * 0.5
+    logits[0] += 4.0  # background almost everywhere
+    blobs = [(0, 9, 0, 12, 8.0), (20, 23, 30, 32, 5.0), (30, 48, 50, 64, 8.0),
+             (10, 18, 40, 47, 4.1),  # near P = 1/2
+             (40, 41, 10, 11, 40.0)]  # one strong pixel: its neighbours' full-size pixels are objects too
+    for r0, r1, c0, c1, strength in blobs:
+        logits[1 + (r0 % (num_classes - 1)), r0:r1, c0:c1] += strength
+    up = torch.nn.functional.interpolate(logits[None], size=size, mode="bilinear", align_corners=False)[0]
+    probs = up.softmax(0)
+    expected_mask = (probs[0] < 0.5).numpy()
+    expected_category = np.where(expected_mask, probs[1:].max(0).indices.numpy() + 1, 0)
+    object_mask, category = full_size_segmentation(logits, size)
+    assert 0 < expected_mask.sum() < expected_mask.size / 2
+    np.testing.assert_array_equal(object_mask, expected_mask)
+    np.testing.assert_array_equal(category, expected_category)
