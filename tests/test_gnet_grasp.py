@@ -136,3 +136,25 @@ def test_rectangle_matches_wraps_angles():
     assert not rectangle_matches(a, Grasp(100, 100, math.radians(45), 60, 20))  # 44 degrees off
     assert rectangle_matches(a, Grasp(100, 100, math.radians(-1), 20, 60))  # same rectangle, sides swapped
     assert not rectangle_matches(a, Grasp(160, 100, math.radians(89), 60, 20))  # no overlap
+
+
+@pytest.mark.parametrize("deg", [-80, -55, -35, -20, 0, 10, 25, 40, 65, 90])
+def test_an_oval_gets_its_long_axis(deg):
+    """A kiwi-sized ellipse (axes 1.25 : 1): its rectangle runs along the long axis (near-ties
+    of the minimum area go to the principal axis) and still encloses it."""
+    mask = np.zeros((360, 480), np.uint8)
+    cv2.ellipse(mask, ((200.4, 150.7), (36.0, 28.8), deg), 1, -1)  # full axes, angle in degrees
+    (g,) = grasps_from_mask(mask)
+    assert math.degrees(angle_difference(g.theta, math.radians(deg))) <= 5
+    assert 35 <= g.width <= 39 and 28 <= g.height <= 31
+    assert abs(g.x - 200.4) <= 1 and abs(g.y - 150.7) <= 1
+
+
+@pytest.mark.parametrize("deg", [0, 20, 45])
+def test_a_square_keeps_its_minimum_area_rectangle(deg):
+    """A square's principal axis is arbitrary; its rectangle still hugs it."""
+    truth = Grasp(x=240.0, y=180.0, theta=math.radians(deg), width=40, height=40)
+    (g,) = grasps_from_mask(draw(np.zeros((360, 480), np.uint8), truth))
+    assert 39 <= g.height <= g.width <= 42
+    turn = math.degrees(angle_difference(g.theta, truth.theta)) % 90  # a square repeats every 90
+    assert min(turn, 90 - turn) <= 3

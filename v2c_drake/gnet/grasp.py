@@ -7,7 +7,8 @@ the unit direction of angle theta is (cos theta, sin theta) in (x, y).
 
 The generator (paper, section III-A): split a binary object mask into 8-connected clusters, drop
 clusters under 200 pixels (noise at 360x480), take each cluster's convex hull and fit the
-minimum-area rectangle around it. The rectangle's centre is (x, y) and its orientation theta.
+minimum-area rectangle around it (near-ties go to the principal axis: ``_rect_to_grasp``). The
+rectangle's centre is (x, y) and its orientation theta.
 """
 
 from __future__ import annotations
@@ -104,8 +105,22 @@ def scaled_min_cluster_pixels(height: int, width: int) -> int:
     return max(1, round(PAPER_MIN_CLUSTER_PIXELS * height * width / (ph * pw)))
 
 
+AXIS_AREA_TOLERANCE = 0.10  # a rectangle along the principal axis within 10% of the minimum area wins
+
+
 def _rect_to_grasp(points_xy: np.ndarray, label: str = "", score: float = 1.0) -> Grasp:
-    """Minimum-area rectangle around the convex hull of pixel centres ``points_xy`` (N, 2).
+    """Minimum-area rectangle around the convex hull of pixel centres ``points_xy`` (N, 2), with
+    near-ties broken by the pixels' principal axis.
+
+    Near-ties (our change to the paper): when the rectangle along the principal axis (the
+    largest-variance direction of the pixel centres) is within ``AXIS_AREA_TOLERANCE`` of the
+    minimum area, it is the one returned. For a box the two coincide; for an oval they need not:
+    every rectangle around an ellipse with axes 1.3 : 1 is within 3.5% of the minimum area, and
+    rasterising it moves the areas by a few per cent more, so the minimum-area direction of a
+    kiwi or a lemon in a mask is decided by a few boundary pixels and can lie anywhere (a
+    36 x 29 px ellipse drawn at -35 degrees gets an axis-aligned minimum-area rectangle), while
+    its principal axis is its long axis. A square's principal axis is arbitrary, but its
+    rectangle along it stays within the tolerance only within 3 degrees of the minimum-area one.
 
     The rectangle around pixel centres is 0 (sides at a slant) to 1 (sides along the pixel grid)
     pixels shorter than the outline the pixels were rasterised from, so half a pixel is added to
@@ -113,14 +128,26 @@ def _rect_to_grasp(points_xy: np.ndarray, label: str = "", score: float = 1.0) -
     result has width >= height (theta along the long side). Conversion goes through the corner
     points, so it does not depend on OpenCV's (version-dependent) angle range.
     """
-    hull = cv2.convexHull(points_xy.astype(np.float32))
-    (cx, cy), _, _ = rect = cv2.minAreaRect(hull)
+    points = points_xy.astype(np.float64)
+    hull = cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    (cx, cy), _, _ = rect = cv2.minAreaRect(hull.astype(np.float32))
     corners = cv2.boxPoints(rect).astype(np.float64)  # (4, 2), consecutive corners
     e1, e2 = corners[1] - corners[0], corners[2] - corners[1]
     l1, l2 = float(np.hypot(*e1)), float(np.hypot(*e2))
     long_edge = e1 if l1 >= l2 else e2
-    theta = wrap_half_pi(math.atan2(long_edge[1], long_edge[0]))
-    return Grasp(float(cx), float(cy), theta, max(l1, l2) + 0.5, min(l1, l2) + 0.5, label, score)
+    theta, long, short = math.atan2(long_edge[1], long_edge[0]), max(l1, l2), min(l1, l2)
+    if len(points) >= 3:
+        centred = points - points.mean(axis=0)
+        axis = np.linalg.eigh(centred.T @ centred)[1][:, 1]  # unit vector of the largest variance
+        across = np.array([-axis[1], axis[0]])
+        u, v = hull @ axis, hull @ across  # the hull in the principal frame
+        along_u, along_v = float(u.max() - u.min()), float(v.max() - v.min())
+        if along_u * along_v <= (1 + AXIS_AREA_TOLERANCE) * long * short:
+            cu, cv = (u.max() + u.min()) / 2, (v.max() + v.min()) / 2
+            cx, cy = cu * axis + cv * across
+            direction = axis if along_u >= along_v else across
+            theta, long, short = math.atan2(direction[1], direction[0]), max(along_u, along_v), min(along_u, along_v)
+    return Grasp(float(cx), float(cy), wrap_half_pi(theta), long + 0.5, short + 0.5, label, score)
 
 
 def find_clusters(
