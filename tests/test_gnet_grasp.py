@@ -158,3 +158,4 @@ def test_a_square_keeps_its_minimum_area_rectangle(deg):
     assert 39 <= g.height <= g.width <= 42
     turn = math.degrees(angle_difference(g.theta, truth.theta)) % 90  # a square repeats every 90
     assert min(turn, 90 - turn) <= 3
+

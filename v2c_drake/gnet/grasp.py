@@ -105,22 +105,25 @@ def scaled_min_cluster_pixels(height: int, width: int) -> int:
     return max(1, round(PAPER_MIN_CLUSTER_PIXELS * height * width / (ph * pw)))
 
 
-AXIS_AREA_TOLERANCE = 0.10  # a rectangle along the principal axis within 10% of the minimum area wins
+AXIS_AREA_TOLERANCE = 0.10  # for ovals, a rectangle along the principal axis within 10% of the minimum area wins
+OVAL_SOLIDITY = 0.95  # an oval is convex: its pixels fill at least this of their convex hull ...
+OVAL_FILL = 0.88  # ... and under this of their minimum-area rectangle (ellipses 0.8-0.85, boxes over 1)
 
 
 def _rect_to_grasp(points_xy: np.ndarray, label: str = "", score: float = 1.0) -> Grasp:
     """Minimum-area rectangle around the convex hull of pixel centres ``points_xy`` (N, 2), with
     near-ties broken by the pixels' principal axis.
 
-    Near-ties (our change to the paper): when the rectangle along the principal axis (the
-    largest-variance direction of the pixel centres) is within ``AXIS_AREA_TOLERANCE`` of the
-    minimum area, it is the one returned. For a box the two coincide; for an oval they need not:
-    every rectangle around an ellipse with axes 1.3 : 1 is within 3.5% of the minimum area, and
-    rasterising it moves the areas by a few per cent more, so the minimum-area direction of a
-    kiwi or a lemon in a mask is decided by a few boundary pixels and can lie anywhere (a
-    36 x 29 px ellipse drawn at -35 degrees gets an axis-aligned minimum-area rectangle), while
-    its principal axis is its long axis. A square's principal axis is arbitrary, but its
-    rectangle along it stays within the tolerance only within 3 degrees of the minimum-area one.
+    Near-ties (our change to the paper): when the pixels form an oval (``OVAL_SOLIDITY``,
+    ``OVAL_FILL``) and the rectangle along their principal axis (the largest-variance direction
+    of the pixel centres) is within ``AXIS_AREA_TOLERANCE`` of the minimum area, it is the one
+    returned. Every rectangle around an ellipse with axes 1.3 : 1 is within 3.5% of the minimum
+    area, and rasterising it moves the areas by a few per cent more, so the minimum-area
+    direction of a kiwi or a lemon in a mask is decided by a few boundary pixels and can lie
+    anywhere (a 36 x 29 px ellipse drawn at -35 degrees gets an axis-aligned minimum-area
+    rectangle), while its principal axis is its long axis. Boxes keep their minimum-area rectangle, which their
+    corners determine well, and so do irregular clusters, whose principal axis need not be a
+    side (a blocky blob with a smear along it).
 
     The rectangle around pixel centres is 0 (sides at a slant) to 1 (sides along the pixel grid)
     pixels shorter than the outline the pixels were rasterised from, so half a pixel is added to
@@ -136,7 +139,11 @@ def _rect_to_grasp(points_xy: np.ndarray, label: str = "", score: float = 1.0) -
     l1, l2 = float(np.hypot(*e1)), float(np.hypot(*e2))
     long_edge = e1 if l1 >= l2 else e2
     theta, long, short = math.atan2(long_edge[1], long_edge[0]), max(l1, l2), min(l1, l2)
-    if len(points) >= 3:
+    # hull and rectangle are polygons through pixel centres, whose areas the pixel count exceeds
+    # by about half the perimeter
+    hull_area = cv2.contourArea(hull.astype(np.float32))
+    oval = len(points) >= max(3.0, OVAL_SOLIDITY * hull_area) and len(points) < OVAL_FILL * long * short
+    if oval:
         centred = points - points.mean(axis=0)
         axis = np.linalg.eigh(centred.T @ centred)[1][:, 1]  # unit vector of the largest variance
         across = np.array([-axis[1], axis[0]])
