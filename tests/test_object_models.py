@@ -220,3 +220,67 @@ def test_visual_sdf_keeps_the_visuals_scaled_and_drops_the_collisions(scale):
     assert len(_geometry(plant, scene_graph, plant.GetBodyByName("table_top", table), Role.kPerception)) == 5
     top = lambda b: _top(plant, scene_graph, b, RigidTransform(), Role.kPerception)
     assert top(copy) == pytest.approx(scale * top(body), rel=1e-6)
+
+
+def test_coarse_meshes_are_up_to_date():
+    result = subprocess.run(
+        [sys.executable, str(MODELS / "meshes" / "generate.py"), "--check"], capture_output=True, text=True
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def _render_from_above(sdfs: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """(rgb HxWx3, label HxW) of models on the table, seen by the default demo camera; model k
+    of ``sdfs`` stands at a fixed spot k (objects do not touch)."""
+    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+
+    from v2c_drake.synth.demos import demo_camera
+    from v2c_drake.synth.visual_sdf import TABLE, visual_sdf
+
+    camera = demo_camera()
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    scene_graph.AddRenderer(camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    parser = Parser(plant)
+    (table,) = parser.AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
+    for k, text in enumerate(sdfs):
+        (instance,) = parser.AddModelsFromString(text, "sdf")
+        X_WB = RigidTransform(RotationMatrix.MakeZRotation(0.4 * k), [0.42 + 0.1 * (k % 3), -0.1 + 0.1 * (k // 3), 0])
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("body", instance), X_WB)
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+    color_camera, _ = camera.MakeCameras()
+    X_WC = camera.X_PB.GetDeterministicValue()
+    world = scene_graph.model_inspector().world_frame_id()
+    rgb = query.RenderColorImage(color_camera, world, X_WC).data[:, :, :3].copy()
+    label = query.RenderLabelImage(color_camera, world, X_WC).data[:, :, 0].copy()
+    return rgb, label
+
+
+def test_coarse_visual_sdf_renders_like_the_primitives():
+    """The demonstration renderer's coarse meshes: no round primitive is left, and the render of
+    fruit, a cup and a plate matches the primitives' render (same silhouettes up to a thin rim,
+    colours within a grey level on average)."""
+    from pydrake.geometry import Mesh
+
+    from v2c_drake.synth.visual_sdf import object_sdf
+
+    names = ["kiwi", "lemon", "pear", "apple", "blue_cup", "red_plate"]
+    builder, plant, scene_graph, parser = _world(with_table=False)
+    coarse = [object_sdf(n, f"{n}_coarse", coarse=True) for n in names]
+    instances = [parser.AddModelsFromString(text, "sdf")[0] for text in coarse]
+    plant.Finalize()
+    shapes = [type(s) for i in instances
+              for _, s, _ in _geometry(plant, scene_graph, plant.GetBodyByName("body", i), Role.kPerception)]
+    assert Mesh in shapes and not {Ellipsoid, Sphere, Cylinder} & set(shapes)
+
+    rgb_fine, label_fine = _render_from_above([object_sdf(n, f"{n}_fine") for n in names])
+    rgb_coarse, label_coarse = _render_from_above(coarse)
+    objects = label_fine > 1  # labels are body indices: 1 is the table top
+    assert objects.sum() > 2000  # the objects are in view
+    assert (label_fine != label_coarse).sum() < 0.02 * objects.sum()
+    assert np.abs(rgb_fine.astype(int) - rgb_coarse).mean() < 1.0

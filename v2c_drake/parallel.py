@@ -5,6 +5,12 @@ take ``shard = (i, n)`` and render items i, i + n, i + 2n, ... (each item depend
 seed and its index), so shards together write exactly the files of one run. ``worker_shards``
 splits a shard among k workers, worker w taking (i + n w, n k); ``run_workers`` runs a generator
 once per shard, each in a fresh (spawned: Drake's renderer and torch are not fork-safe) process.
+
+The workers render with Mesa's llvmpipe in their own thread (``LP_NUM_THREADS=0`` unless the
+caller's environment sets it): one worker per core already keeps every core busy, and
+llvmpipe's raster threads on top only contend with the other workers. The pixels are the same
+(checked on a demonstration clip and six GNet images, byte for byte), and `v2c data demos` went
+from 1.84 to 1.97 clips/s with it.
 """
 
 from __future__ import annotations
@@ -52,12 +58,18 @@ def worker_shards(shard: tuple[int, int], workers: int) -> list[tuple[int, int]]
     return [(i + n * w, n * workers) for w in range(workers)]
 
 
+def _render_in_one_thread() -> None:
+    """Worker initializer: llvmpipe rasterises in the rendering thread (see the module docstring)."""
+    os.environ.setdefault("LP_NUM_THREADS", "0")
+
+
 def run_workers(function: Callable, shards: list[tuple[int, int]], **kwargs) -> list:
     """``function(shard=s, progress=(s is the first), **kwargs)`` for each shard in its own
     process; their results in shard order. The first worker shows its progress bar."""
     context = multiprocessing.get_context("spawn")
     progress = kwargs.pop("progress", True)
-    with concurrent.futures.ProcessPoolExecutor(len(shards), mp_context=context) as pool:
+    with concurrent.futures.ProcessPoolExecutor(len(shards), mp_context=context,
+                                                initializer=_render_in_one_thread) as pool:
         futures = [pool.submit(function, shard=s, progress=progress and k == 0, **kwargs)
                    for k, s in enumerate(shards)]
         return [f.result() for f in futures]

@@ -4,8 +4,9 @@ Each clip is one seeded draw (``sample_demo(seed, index)``): 3-8 objects of the 
 (repeats allowed, so look-alikes abound) placed on the table by ``scenario.resolve_placements``,
 a command of the grammar, a skin tone, the demo camera's pose jittered by a few cm/deg, and
 random directional lights. ``render_demo`` builds the scene as a MultibodyPlant + SceneGraph
-without a robot (table and objects as ``synth.visual_sdf`` models, the hand of ``synth.hand``;
-every body is free and posed per frame with ``SetFreeBodyPose``, nothing is simulated) and
+without a robot (table and objects as ``synth.visual_sdf`` models with their round shapes as
+coarse meshes, the hand of ``synth.hand``; every body is free and posed per frame with
+``SetFreeBodyPose``, nothing is simulated) and
 renders it with ``QueryObject.RenderColorImage`` from the scenario's ``demo_camera`` at 15 fps,
 cropped to the central square.
 
@@ -293,7 +294,7 @@ def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
     bodies = []
     for placement in spec.placements:
-        (instance,) = parser.AddModelsFromString(object_sdf(placement.category, placement.name), "sdf")
+        (instance,) = parser.AddModelsFromString(object_sdf(placement.category, placement.name, coarse=True), "sdf")
         bodies.append(plant.GetBodyByName("body", instance))
     hand = add_hand(plant, np.array(spec.skin_rgba), right=spec.hand == "righthand")
     plant.Finalize()

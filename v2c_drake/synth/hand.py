@@ -1,9 +1,12 @@
 """A person's hand and forearm made of primitives, as kinematic bodies of a MultibodyPlant.
 
 The hand is 12 free bodies with visual geometry only: a palm box, four fingers and a thumb of
-two cylinder segments each, and a forearm cylinder (cylinders, not capsules: RenderEngineVtk
-tessellates capsules finely, and ten of them triple a software-rendered frame's time). Nothing is simulated; the demo renderer sets
-every body's pose per frame with ``MultibodyPlant.SetFreeBodyPose`` from ``hand_body_poses``.
+two cylinder segments each, and a forearm cylinder. The cylinders are the 16-sided mesh
+``visual_sdf.COARSE_CYLINDER`` scaled to size, not Drake's Cylinder (nor capsules):
+RenderEngineVtk tessellates primitives finely, ten capsules triple a software-rendered frame's
+time and the 11 primitive cylinders cost about a tenth of it. Nothing is simulated; the demo
+renderer sets every body's pose per frame with ``MultibodyPlant.SetFreeBodyPose`` from
+``hand_body_poses``.
 
 Palm frame P (metres): origin at the palm box's centre, +x towards the fingers, +z out of the
 back of the hand (palm down over the table: +z up), +y to the hand's left. A right hand's thumb
@@ -17,10 +20,12 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.geometry import Box, Cylinder
+from pydrake.geometry import Box, Mesh
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RigidBody, SpatialInertia
+
+from v2c_drake.synth.visual_sdf import COARSE_CYLINDER
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,16 +70,19 @@ def add_hand(plant: MultibodyPlant, skin_rgba: np.ndarray, right: bool,
         plant.RegisterVisualGeometry(b, X_BG, geometry, f"{prefix}_{name}", skin_rgba)
         bodies[name] = b
 
+    def cylinder(radius: float, length: float) -> Mesh:
+        return Mesh(str(COARSE_CYLINDER), np.array([radius, radius, length]))
+
     body("palm", Box(*shape.palm), RigidTransform())
     # cylinders lie along their z axis: turn it onto the body's +x
     along_x = RigidTransform(RotationMatrix.MakeYRotation(math.pi / 2))
-    body("forearm", Cylinder(shape.forearm_radius, shape.forearm_length), along_x)
+    body("forearm", cylinder(shape.forearm_radius, shape.forearm_length), along_x)
     for name, (l1, l2) in zip(SEGMENTS[:4], shape.finger_lengths):
         for k, length in ((1, l1), (2, l2)):
-            body(f"{name}_{k}", Cylinder(shape.finger_radius, length),
+            body(f"{name}_{k}", cylinder(shape.finger_radius, length),
                  RigidTransform(along_x.rotation(), [length / 2, 0, 0]))
     for k, length in ((1, shape.thumb_lengths[0]), (2, shape.thumb_lengths[1])):
-        body(f"thumb_{k}", Cylinder(shape.thumb_radius, length),
+        body(f"thumb_{k}", cylinder(shape.thumb_radius, length),
              RigidTransform(along_x.rotation(), [length / 2, 0, 0]))
     return Hand(bodies, shape, right)
 
