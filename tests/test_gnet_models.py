@@ -268,7 +268,7 @@ def test_touching_pieces_with_one_label_merge_into_one_object():
 
 
 @pytest.mark.parametrize("num_classes", [2, 18])
-@pytest.mark.parametrize("size", [(96, 128), (48, 64), (72, 96)])  # scale 2, 1, and 1.5 (no windows)
+@pytest.mark.parametrize("size", [(96, 128), (192, 256), (48, 64), (72, 96)])  # scale 2, 4, 1, 1.5 (no windows)
 def test_full_size_segmentation_is_the_upsampled_softmax(num_classes, size):
     """Upsampling only near objects gives exactly the mask and categories of upsampling the
     whole image: objects at the border, small ones, ones that fade out, and background."""

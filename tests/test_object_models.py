@@ -269,17 +269,16 @@ def test_coarse_visual_sdf_renders_like_the_primitives():
 
     from v2c_drake.synth.visual_sdf import object_sdf
 
-    names = ["kiwi", "lemon", "pear", "apple", "blue_cup", "red_plate"]
     builder, plant, scene_graph, parser = _world(with_table=False)
-    coarse = [object_sdf(n, f"{n}_coarse", coarse=True) for n in names]
-    instances = [parser.AddModelsFromString(text, "sdf")[0] for text in coarse]
+    instances = [parser.AddModelsFromString(object_sdf(n, f"{n}_coarse", coarse=True), "sdf")[0] for n in NAMES]
     plant.Finalize()
     shapes = [type(s) for i in instances
               for _, s, _ in _geometry(plant, scene_graph, plant.GetBodyByName("body", i), Role.kPerception)]
     assert Mesh in shapes and not {Ellipsoid, Sphere, Cylinder} & set(shapes)
 
+    names = ["kiwi", "lemon", "pear", "apple", "blue_cup", "red_plate"]
     rgb_fine, label_fine = _render_from_above([object_sdf(n, f"{n}_fine") for n in names])
-    rgb_coarse, label_coarse = _render_from_above(coarse)
+    rgb_coarse, label_coarse = _render_from_above([object_sdf(n, f"{n}_coarse", coarse=True) for n in names])
     objects = label_fine > 1  # labels are body indices: 1 is the table top
     assert objects.sum() > 2000  # the objects are in view
     assert (label_fine != label_coarse).sum() < 0.02 * objects.sum()

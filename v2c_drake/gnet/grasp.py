@@ -7,7 +7,8 @@ the unit direction of angle theta is (cos theta, sin theta) in (x, y).
 
 The generator (paper, section III-A): split a binary object mask into 8-connected clusters, drop
 clusters under 200 pixels (noise at 360x480), take each cluster's convex hull and fit the
-minimum-area rectangle around it (near-ties go to the principal axis: ``_rect_to_grasp``). The
+minimum-area rectangle around it (for an oval, near-ties go to its principal axis:
+``_rect_to_grasp``). The
 rectangle's centre is (x, y) and its orientation theta.
 """
 

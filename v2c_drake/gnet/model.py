@@ -14,7 +14,7 @@ Units and conventions a caller must know:
 - The segmentation is computed at ``resolution`` and its logits are upsampled back to the image's
   full size before the argmax, so clusters, grasps and masks are all in full-size pixels, and the
   noise threshold is the paper's 200 pixels scaled by full image area relative to 360x480.
-  ``full_size_segmentation`` does that upsampling only near objects (the result is the same).
+  ``full_size_segmentation`` does that upsampling only near objects (with the same result).
 - ``num_classes`` 2 (the paper): the mask is object / background, clusters are 8-connected regions
   of it. 18 (ours): per-pixel category (0 = background, class index = position in
   ``CATEGORY_NAMES`` + 1), trained per category; clusters are the binary mask's regions too
@@ -193,7 +193,8 @@ def full_size_segmentation(logits: torch.Tensor, size: tuple[int, int]) -> tuple
     align_corners False) and soft-maxed over the K classes.
 
     Most of an image is table, so the full-size work is done only near objects, with the same
-    result: P(background) >= 1/2 means l_0 >= logsumexp(l_1..l_K-1), and since an upsampled
+    result (up to float rounding, for a pixel within about 1e-7 of P = 1/2; the same on 160
+    held-out images): P(background) >= 1/2 means l_0 >= logsumexp(l_1..l_K-1), and since an upsampled
     logit vector is a convex combination of its (up to) 4 low-resolution neighbours and
     logsumexp is convex, a full-size pixel whose low-resolution neighbours all satisfy it does
     too. Pixels next to a low-resolution pixel that does not are upsampled, per connected

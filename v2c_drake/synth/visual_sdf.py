@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import pathlib
 import re
+import xml.sax.saxutils
 
 from v2c_drake.scenario import MODELS_PACKAGE_XML
 
@@ -38,7 +39,8 @@ _CYLINDER = re.compile(r"<cylinder>\s*<radius>([^<]*)</radius>\s*<length>([^<]*)
 
 
 def _mesh(path: pathlib.Path, scale: str) -> str:
-    return f"<mesh><uri>{path.as_uri()}</uri><scale>{scale}</scale></mesh>"
+    # Drake reads a file:// URI's path as written (no percent-decoding): XML-escape it only
+    return f"<mesh><uri>file://{xml.sax.saxutils.escape(str(path))}</uri><scale>{scale}</scale></mesh>"
 
 
 def coarsened(text: str) -> str:
