@@ -6,7 +6,7 @@ import contextlib
 import os
 import pathlib
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 
 
 @contextlib.contextmanager
@@ -39,3 +39,23 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def generated_files_main(files: Mapping[pathlib.Path, str], description: str, argv=None) -> int:
+    """The command line of a generator of committed files (models/*/generate.py): writes each
+    path's text (atomically), or with ``--check`` writes nothing and returns 1, naming the files
+    that are missing or differ; 0 otherwise."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--check", action="store_true", help="fail if a file differs instead of writing it")
+    args = ap.parse_args(argv)
+    if not args.check:
+        for path, text in files.items():
+            write_text_atomic(path, text)
+        return 0
+    stale = [path.name for path, text in files.items() if not path.exists() or path.read_text() != text]
+    if stale:
+        print("out of date:", ", ".join(stale))
+        return 1
+    return 0

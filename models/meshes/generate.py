@@ -16,12 +16,15 @@ These meshes carry per-vertex normals, so they shade smoothly like the primitive
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent.parent))
+
+from v2c_drake.io import generated_files_main  # noqa: E402
+
 SPHERE_SEGMENTS = (32, 16)  # around z, pole to pole
 CYLINDER_SIDES = 16
 
@@ -76,28 +79,10 @@ def unit_cylinder(sides: int) -> str:
     return _obj(vertices, normals, faces, f"unit cylinder, {sides} sides")
 
 
-FILES = {
-    "unit_sphere.obj": lambda: unit_sphere(*SPHERE_SEGMENTS),
-    "unit_cylinder.obj": lambda: unit_cylinder(CYLINDER_SIDES),
-}
-
-
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="fail if a file differs instead of writing it")
-    args = ap.parse_args(argv)
-    stale = []
-    for name, make in FILES.items():
-        path, text = HERE / name, make()
-        if args.check:
-            if not path.exists() or path.read_text() != text:
-                stale.append(name)
-        else:
-            path.write_text(text)
-    if stale:
-        print("out of date:", ", ".join(stale))
-        return 1
-    return 0
+    files = {HERE / "unit_sphere.obj": unit_sphere(*SPHERE_SEGMENTS),
+             HERE / "unit_cylinder.obj": unit_cylinder(CYLINDER_SIDES)}
+    return generated_files_main(files, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ its mass so it does not tip).
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from dataclasses import dataclass
@@ -31,6 +30,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent))
 
+from v2c_drake.io import generated_files_main  # noqa: E402
 from v2c_drake.labels import CATEGORIES, CUP_FLOOR_HEIGHT, PLATE_BASE_HEIGHT, Category  # noqa: E402
 
 MU = 0.8
@@ -266,22 +266,8 @@ def sdf(cat: Category) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="fail if a file differs instead of writing it")
-    args = ap.parse_args(argv)
-    stale = []
-    for cat in CATEGORIES:
-        path = HERE / f"{cat.name}.sdf"
-        text = sdf(cat)
-        if args.check:
-            if not path.exists() or path.read_text() != text:
-                stale.append(path.name)
-        else:
-            path.write_text(text)
-    if stale:
-        print("out of date:", ", ".join(stale))
-        return 1
-    return 0
+    files = {HERE / f"{cat.name}.sdf": sdf(cat) for cat in CATEGORIES}
+    return generated_files_main(files, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,7 @@ the unit direction of angle theta is (cos theta, sin theta) in (x, y).
 The generator (paper, section III-A): split a binary object mask into 8-connected clusters, drop
 clusters under 200 pixels (noise at 360x480), take each cluster's convex hull and fit the
 minimum-area rectangle around it (for an oval, near-ties go to its principal axis:
-``_rect_to_grasp``). The
-rectangle's centre is (x, y) and its orientation theta.
+``_rect_to_grasp``). The rectangle's centre is (x, y) and its orientation theta.
 """
 
 from __future__ import annotations
@@ -133,8 +132,8 @@ def _rect_to_grasp(points_xy: np.ndarray, label: str = "", score: float = 1.0) -
     points, so it does not depend on OpenCV's (version-dependent) angle range.
     """
     points = points_xy.astype(np.float64)
-    hull = cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(np.float64)
-    (cx, cy), _, _ = rect = cv2.minAreaRect(hull.astype(np.float32))
+    hull32 = cv2.convexHull(points_xy.astype(np.float32))  # (M, 1, 2), as OpenCV takes it
+    (cx, cy), _, _ = rect = cv2.minAreaRect(hull32)
     corners = cv2.boxPoints(rect).astype(np.float64)  # (4, 2), consecutive corners
     e1, e2 = corners[1] - corners[0], corners[2] - corners[1]
     l1, l2 = float(np.hypot(*e1)), float(np.hypot(*e2))
@@ -142,9 +141,9 @@ def _rect_to_grasp(points_xy: np.ndarray, label: str = "", score: float = 1.0) -
     theta, long, short = math.atan2(long_edge[1], long_edge[0]), max(l1, l2), min(l1, l2)
     # hull and rectangle are polygons through pixel centres, whose areas the pixel count exceeds
     # by about half the perimeter
-    hull_area = cv2.contourArea(hull.astype(np.float32))
-    oval = len(points) >= max(3.0, OVAL_SOLIDITY * hull_area) and len(points) < OVAL_FILL * long * short
+    oval = len(points) >= max(3.0, OVAL_SOLIDITY * cv2.contourArea(hull32)) and len(points) < OVAL_FILL * long * short
     if oval:
+        hull = hull32.reshape(-1, 2).astype(np.float64)
         centred = points - points.mean(axis=0)
         axis = np.linalg.eigh(centred.T @ centred)[1][:, 1]  # unit vector of the largest variance
         across = np.array([-axis[1], axis[0]])

@@ -6,9 +6,8 @@ a command of the grammar, a skin tone, the demo camera's pose jittered by a few 
 random directional lights. ``render_demo`` builds the scene as a MultibodyPlant + SceneGraph
 without a robot (table and objects as ``synth.visual_sdf`` models with their round shapes as
 coarse meshes, the hand of ``synth.hand``; every body is free and posed per frame with
-``SetFreeBodyPose``, nothing is simulated) and
-renders it with ``QueryObject.RenderColorImage`` from the scenario's ``demo_camera`` at 15 fps,
-cropped to the central square.
+``SetFreeBodyPose``, nothing is simulated) and renders it with ``QueryObject.RenderColorImage``
+from the scenario's ``demo_camera`` at 15 fps, cropped to the central square.
 
 The demonstration: the hand enters, reaches the object, closes its fingers, carries it on an arc
 to the target (on top of a block, on a plate, inside a cup), opens, and withdraws. About 5% of

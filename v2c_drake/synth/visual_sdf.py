@@ -43,7 +43,7 @@ def _mesh(path: pathlib.Path, scale: str) -> str:
     return f"<mesh><uri>file://{xml.sax.saxutils.escape(str(path))}</uri><scale>{scale}</scale></mesh>"
 
 
-def coarsened(text: str) -> str:
+def _coarsened(text: str) -> str:
     """SDF text with each ellipsoid, sphere and cylinder replaced by its coarse mesh."""
     text = _ELLIPSOID.sub(lambda m: _mesh(COARSE_SPHERE, " ".join(m[1].split())), text)
     text = _SPHERE.sub(lambda m: _mesh(COARSE_SPHERE, " ".join([m[1].strip()] * 3)), text)
@@ -70,7 +70,7 @@ def visual_sdf(path: pathlib.Path, model_name: str, scale: float = 1.0, coarse: 
         text = _SCALED_TAGS.sub(lambda m: f"<{m[1]}>{scale_numbers(m[2])}</{m[1]}>", text)
         text = _POSE.sub(lambda m: f"<pose>{scale_numbers(m[1], 3)}</pose>", text)
     if coarse:
-        text = coarsened(text)
+        text = _coarsened(text)
     return _MODEL_NAME.sub(f'<model name="{model_name}">', text, count=1)
 
 
