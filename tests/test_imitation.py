@@ -9,9 +9,12 @@ import pytest
 
 from v2c_drake import cli
 from systems.station import make_station, ur5_default_state
-from v2c_drake.imitation import demonstration_clip, run_scenario, run_step
+from pydrake.math import RigidTransform
+
+from v2c_drake.commands import PickPlace
+from v2c_drake.imitation import _judge, demonstration_clip, run_scenario, run_step
 from v2c_drake.scenario import (REPO_ROOT, DemonstrationConfig, OracleCaption, OracleGrasps,
-                                load_scenario)
+                                load_scenario, resolve_placements)
 from v2c_drake.video import write_video
 
 
@@ -69,6 +72,17 @@ def test_an_object_the_robot_cannot_see_gives_idle_and_no_motion(stack_blocks, t
     station = make_station(scenario)
     home = ur5_default_state(station)[:6]
     np.testing.assert_allclose(positions[:6], home, atol=1e-3)
+
+
+@pytest.mark.parametrize("task, missing", [(PickPlace("kiwi", "on", "blue_block"), "kiwi"),
+                                           (PickPlace("red_block", "into", "red_cup"), "red_cup")])
+def test_a_task_on_an_object_the_detector_invented_is_an_interpreter_failure(stack_blocks, task, missing):
+    # The detector gave a table object another category's label and the robot acted on it: the
+    # verdict names the missing object instead of failing on it.
+    poses = {p.name: RigidTransform([p.x, p.y, 0.0]) for p in resolve_placements(stack_blocks)}
+    success, stage, reason = _judge(task, stack_blocks, poses, poses)
+    assert (success, stage) == (False, "interpreter")
+    assert f"no {missing} on the table" in reason
 
 
 def test_two_demonstrations_in_order_build_a_three_block_tower():

@@ -133,10 +133,17 @@ def _object_poses(diagram, context, scenario: Scenario) -> dict:
 
 
 def _judge(task: PickPlace, scenario: Scenario, start: dict, end: dict) -> tuple[bool, str, str]:
-    """(success, stage, reason) of a finished pick-and-place, from the objects' poses."""
+    """(success, stage, reason) of a finished pick-and-place, from the objects' poses (``start``,
+    ``end``: object instance name -> X_WO). A task whose object or target is not on the table
+    (the grasp detector gave that label to something else) fails at the interpreter stage,
+    which grounds the command in the detections."""
     categories = _categories_by_instance(scenario)
     objects = [n for n, c in categories.items() if c == task.obj]
     targets = [n for n, c in categories.items() if c == task.target]
+    for category, present in ((task.obj, objects), (task.target, targets)):
+        if not present:
+            return False, "interpreter", f"there is no {category} on the table: the detector's " \
+                f"{category} was something else"
     verdicts = [judge_placement(task.obj, end[o], task.target, end[t])
                 for o in objects for t in targets if o != t]
     for verdict in verdicts:
@@ -145,7 +152,7 @@ def _judge(task: PickPlace, scenario: Scenario, start: dict, end: dict) -> tuple
     moved = max(np.linalg.norm(end[o].translation() - start[o].translation()) for o in objects)
     if moved < 0.02:
         return False, "grasp", f"the {task.obj} was not picked up (moved {moved * 100:.1f} cm)"
-    return False, "place", verdicts[0].reason if verdicts else f"no {task.target} to place on"
+    return False, "place", verdicts[0].reason if verdicts else f"no other {task.target} to place on"
 
 
 def run_step(scenario: Scenario, index: int, positions: np.ndarray | None,
