@@ -1,16 +1,15 @@
-"""The whole diagram: a demonstration watched, captioned and carried out (oracle blocks), and a
-demonstration the robot must not act on."""
+"""The whole diagram: a demonstration watched, captioned and carried out (oracle blocks), a
+demonstration the robot must not act on, and the verdict on a task the detector misled."""
 
 import dataclasses
 import json
 
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform
 
 from v2c_drake import cli
 from systems.station import make_station, ur5_default_state
-from pydrake.math import RigidTransform
-
 from v2c_drake.commands import PickPlace
 from v2c_drake.imitation import _judge, demonstration_clip, run_scenario, run_step
 from v2c_drake.scenario import (REPO_ROOT, DemonstrationConfig, OracleCaption, OracleGrasps,
