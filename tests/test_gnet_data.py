@@ -1,5 +1,6 @@
 """The synthetic GNet data set (v2c_drake.synth.gnet_scenes, v2c_drake.data.gnet_dataset) and
-its command line: files and fields, depth in millimetres, resume, shards, the reader."""
+its command line: files and fields, depth in millimetres, resume, shards, the workers' split,
+the reader."""
 
 import json
 
@@ -16,7 +17,7 @@ from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig
 from v2c_drake.labels import CATEGORY_NAMES
-from v2c_drake.synth.gnet_scenes import generate_dataset
+from v2c_drake.synth.gnet_scenes import generate_dataset, split_by_batch
 
 torch.set_num_threads(1)
 
@@ -95,6 +96,16 @@ def test_shards_equal_a_single_run(dataset, tmp_path):
         assert main(["data", "gnet", "--out", str(tmp_path), "--images", str(N), "--seed", "3",
                      "--shard", shard, "--workers", "1"]) == 0
     assert files(tmp_path) == files(dataset)
+
+
+def test_workers_take_whole_batches():
+    """Each worker builds a batch's scene once: no batch is split between workers, every pending
+    image goes to exactly one, and the batches are dealt out in turn."""
+    pending = [3, 4, 7, 10, 11, 12, 25, 26]  # batches of 5: {0: 3 4} {1: 7} {2: 10 11 12} {5: 25 26}
+    assert split_by_batch(pending, 5, 2) == [[3, 4, 10, 11, 12], [7, 25, 26]]
+    assert split_by_batch(pending, 5, 8) == [[3, 4], [7], [10, 11, 12], [25, 26]]
+    assert split_by_batch(pending, 50, 2) == [pending]
+    assert split_by_batch([], 5, 2) == []
 
 
 def test_reader_batches_go_into_the_loss(dataset):

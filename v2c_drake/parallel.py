@@ -2,9 +2,11 @@
 
 Both data generators (``synth.gnet_scenes.generate_dataset``, ``synth.demos.generate_demos``)
 take ``shard = (i, n)`` and render items i, i + n, i + 2n, ... (each item depends only on the
-seed and its index), so shards together write exactly the files of one run. ``worker_shards``
-splits a shard among k workers, worker w taking (i + n w, n k); ``run_workers`` runs a generator
-once per shard, each in a fresh (spawned: Drake's renderer and torch are not fork-safe) process.
+seed and its index), so shards together write exactly the files of one run. ``run_workers``
+runs a function once per worker, each call with its own arguments, in a fresh (spawned: Drake's
+renderer and torch are not fork-safe) process. The demonstrations split a shard among k workers
+with ``worker_shards`` (worker w taking (i + n w, n k)); the GNet images, which share a scene
+per batch of 50, split it by whole batches (``gnet_scenes.split_by_batch``).
 
 The workers render with Mesa's llvmpipe in their own thread (``LP_NUM_THREADS=0`` unless the
 caller's environment sets it): one worker per core already keeps every core busy, and
@@ -63,13 +65,13 @@ def _render_in_one_thread() -> None:
     os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
-def run_workers(function: Callable, shards: list[tuple[int, int]], **kwargs) -> list:
-    """``function(shard=s, progress=(s is the first), **kwargs)`` for each shard in its own
-    process; their results in shard order. The first worker shows its progress bar."""
+def run_workers(function: Callable, per_worker: list[dict], **common) -> list:
+    """``function(**per_worker[k], progress=(k == 0), **common)`` for each k in its own process;
+    their results in order. The first worker shows its progress bar."""
     context = multiprocessing.get_context("spawn")
-    progress = kwargs.pop("progress", True)
-    with concurrent.futures.ProcessPoolExecutor(len(shards), mp_context=context,
+    progress = common.pop("progress", True)
+    with concurrent.futures.ProcessPoolExecutor(len(per_worker), mp_context=context,
                                                 initializer=_render_in_one_thread) as pool:
-        futures = [pool.submit(function, shard=s, progress=progress and k == 0, **kwargs)
-                   for k, s in enumerate(shards)]
+        futures = [pool.submit(function, **own, progress=progress and k == 0, **common)
+                   for k, own in enumerate(per_worker)]
         return [f.result() for f in futures]

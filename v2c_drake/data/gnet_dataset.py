@@ -60,9 +60,11 @@ def is_complete(root: pathlib.Path, index: int) -> bool:
     return stem(root, index).with_suffix(".json").is_file()
 
 
-# zlib level 1 with run-length matching: on these images faster to write than plain level 1
-# (8.7 against 12.6 ms for a 480x360 colour image) and smaller (234 against 280 KB)
-PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+# zlib level 1 with run-length matching and every row filtered by its difference to the row
+# above: the four files of an image take 9.6 ms to encode and 331 KB (on 20 of the set's images),
+# against 16.9 ms and 320 KB when libpng tries every filter on every row, its default
+PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE,
+               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
 
 
 def _write_png(path: pathlib.Path, image: np.ndarray) -> None:

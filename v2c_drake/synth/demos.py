@@ -445,8 +445,8 @@ def generate_demos(out: str | pathlib.Path, num_clips: int, seed: int,
     if workers > 1:
         from v2c_drake.parallel import run_workers, worker_shards
 
-        parts = run_workers(generate_demos, worker_shards(shard, workers), out=out, num_clips=num_clips,
-                            seed=seed, progress=progress, annotate=False)
+        parts = run_workers(generate_demos, [{"shard": s} for s in worker_shards(shard, workers)],
+                            out=out, num_clips=num_clips, seed=seed, progress=progress, annotate=False)
         rendered, skipped = sum(p.rendered for p in parts), sum(p.skipped for p in parts)
     else:
         camera = demo_camera()

@@ -387,35 +387,51 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     """Renders images ``shard[0], shard[0] + shard[1], ...`` below ``images`` into ``out`` (the
     format of ``v2c_drake.data.gnet_dataset``), skipping complete ones. Image i belongs to batch
     i // batch_size, whose pool, table and lights come from ``batch_rng(seed, batch)``, and its
-    own draws from ``image_rng(seed, i)``, so any sharding gives the same files; ``workers`` > 1
-    splits the shard among that many processes (``v2c_drake.parallel``). Returns (rendered,
+    own draws from ``image_rng(seed, i)``, so any sharding gives the same files. ``workers`` > 1
+    renders the images in that many processes (``v2c_drake.parallel``), each taking whole
+    batches (``split_by_batch``) so that no two build the same batch. Returns (rendered,
     skipped)."""
-    from tqdm import tqdm
-
-    from v2c_drake.data.gnet_dataset import is_complete, write_example
-
-    if workers > 1:
-        from v2c_drake.parallel import run_workers, worker_shards
-
-        results = run_workers(generate_dataset, worker_shards(shard, workers), out=out, images=images,
-                              seed=seed, batch_size=batch_size, progress=progress)
-        return sum(r[0] for r in results), sum(r[1] for r in results)
+    from v2c_drake.data.gnet_dataset import is_complete
 
     out = pathlib.Path(out)
-    first, step = shard
-    todo = [i for i in range(first, images, step)]
+    todo = range(shard[0], images, shard[1])
     pending = [i for i in todo if not is_complete(out, i)]
-    bar = tqdm(total=len(todo), initial=len(todo) - len(pending), unit="img", desc="gnet data",
-               disable=not progress)
+    parts = split_by_batch(pending, batch_size, workers)
+    if len(parts) > 1:
+        from v2c_drake.parallel import run_workers
+
+        run_workers(render_images, [{"indices": part} for part in parts], out=out, seed=seed,
+                    batch_size=batch_size, progress=progress)
+    elif parts:
+        render_images(out, parts[0], seed, batch_size, progress)
+    return len(pending), len(todo) - len(pending)
+
+
+def split_by_batch(indices: list[int], batch_size: int, parts: int) -> list[list[int]]:
+    """``indices`` (ascending) split into at most ``parts`` non-empty lists of whole batches
+    (batch = index // batch_size), the batches dealt out in turn."""
+    batches: dict[int, list[int]] = {}
+    for i in indices:
+        batches.setdefault(i // batch_size, []).append(i)
+    split = [[] for _ in range(parts)]
+    for k, batch in enumerate(batches.values()):
+        split[k % parts] += batch
+    return [part for part in split if part]
+
+
+def render_images(out: pathlib.Path, indices: list[int], seed: int, batch_size: int = BATCH_SIZE,
+                  progress: bool = True) -> None:
+    """Renders and writes images ``indices`` (ascending), building each batch's scene once."""
+    from tqdm import tqdm
+
+    from v2c_drake.data.gnet_dataset import write_example
+
     batch, current = None, None
-    for i in pending:
+    for i in tqdm(indices, unit="img", desc="gnet data", disable=not progress):
         if i // batch_size != current:
             current = i // batch_size
             batch = SceneBatch(batch_rng(seed, current))
         write_example(out, i, seed, batch.render(image_rng(seed, i)))
-        bar.update()
-    bar.close()
-    return len(pending), len(todo) - len(pending)
 
 
 def synth_images_per_s(images: int = 200, workers: int | None = None) -> float:
