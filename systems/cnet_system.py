@@ -9,14 +9,17 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from systems.frame_log import FrameLog, read_only
+
 
 class CNetSystem(LeafSystem):
     """Inputs ``frame`` (ImageRgba8U) and ``clip_done`` (AbstractValue bool); output
     ``sentence`` (AbstractValue str), empty until the clip has ended, then the caption.
 
     Every 1/``fps`` seconds (the clip's rate) it appends the current frame (RGB) to its abstract
-    state; at the first update with ``clip_done`` set it calls ``captioner`` (uint8 (T, H, W, 3)
-    frames -> sentence, e.g. ``cnet.train.VideoCaptioner``) once and keeps the sentence.
+    state (a FrameLog); at the first update with ``clip_done`` set it calls ``captioner`` (uint8
+    (T, H, W, 3) frames -> sentence, e.g. ``cnet.train.VideoCaptioner``) once and keeps the
+    sentence.
     """
 
     def __init__(self, captioner: Callable[[np.ndarray], str], fps: float):
@@ -26,7 +29,7 @@ class CNetSystem(LeafSystem):
         self.captioner = captioner
         self.DeclareAbstractInputPort("frame", AbstractValue.Make(ImageRgba8U()))
         self.DeclareAbstractInputPort("clip_done", AbstractValue.Make(False))
-        self._frames = self.DeclareAbstractState(AbstractValue.Make([]))
+        self._frames = self.DeclareAbstractState(AbstractValue.Make(FrameLog()))
         self._sentence = self.DeclareAbstractState(AbstractValue.Make(""))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / fps, 0.0, self._sample)
         self.DeclareStateOutputPort("sentence", self._sentence)
@@ -34,8 +37,8 @@ class CNetSystem(LeafSystem):
     def _sample(self, context, state) -> None:
         if context.get_abstract_state(self._sentence).get_value():
             return  # captioned already
-        frames = list(context.get_abstract_state(self._frames).get_value())
-        frames.append(np.array(self.GetInputPort("frame").Eval(context).data[:, :, :3]))
+        frame = read_only(self.GetInputPort("frame").Eval(context).data[:, :, :3])
+        frames = context.get_abstract_state(self._frames).get_value().appended(frame)
         state.get_mutable_abstract_state(self._frames).set_value(frames)
         if self.GetInputPort("clip_done").Eval(context):
             sentence = self.captioner(np.stack(frames))

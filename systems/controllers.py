@@ -32,7 +32,8 @@ class GravityCompensation(LeafSystem):
         nq = control_plant.num_positions()
         self._nq = nq
         # B maps actuation to generalised forces; the arm's actuated joints are the first six.
-        self._B = control_plant.MakeActuationMatrix()
+        # Its pseudo-inverse gives the least-squares actuation for a generalised force.
+        self._B_pinv = np.linalg.pinv(control_plant.MakeActuationMatrix())
         self.DeclareVectorInputPort("ur5_state", 12)
         self.DeclareVectorOutputPort("gravity_torque", 6, self._calc_torque)
 
@@ -42,8 +43,7 @@ class GravityCompensation(LeafSystem):
         q[:6] = x[:6]
         self._plant.SetPositions(self._plant_context, q)
         tau_g = self._plant.CalcGravityGeneralizedForces(self._plant_context)  # gravity as a force
-        u = np.linalg.lstsq(self._B, -tau_g, rcond=None)[0]
-        output.SetFromVector(u[:6])
+        output.SetFromVector((self._B_pinv @ -tau_g)[:6])
 
 
 class GripperController(LeafSystem):
