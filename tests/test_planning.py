@@ -1,14 +1,16 @@
 """Planning: pixels + depth to grasp poses, keyframe IK across the workspace, timed trajectories
 within the UR5's limits, and failures that name the keyframe."""
 
+import dataclasses
 import math
 
+import cv2
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
 from systems.station import make_control_plant
-from v2c_drake.gnet.grasp import Grasp
+from v2c_drake.gnet.grasp import Grasp, grasps_from_mask
 from v2c_drake.planning.grasp_pose import (CameraModel, GraspPose, grasp_to_pose, pixel_to_world,
                                            top_down_rotation)
 from v2c_drake.planning.ik import CLEARANCE_POINTS, ArmIk
@@ -70,29 +72,46 @@ def test_camera_model_matches_the_scenario_camera(camera):
     np.testing.assert_allclose(pixel_to_world(u, v, d, camera), [0.6, -0.2, 0.05], atol=1e-9)
 
 
-def test_grasp_pose_from_rectangle_and_depth_with_holes(camera):
-    centre, yaw, size = (0.58, 0.12), math.radians(25), (0.08, 0.05)
-    depth = synthetic_depth(camera, centre, yaw, size, box_height=0.05)
-    u, v, d = project([*centre, 0.05], camera)
+def silhouette_grasp(camera, centre, yaw, size, height):
+    """The grasp generator's rectangle of a box standing on the table as the camera sees it:
+    the convex hull of its eight projected corners, filled (sides included, as in a real mask)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    corners = [[centre[0] + c * a - s * b, centre[1] + s * a + c * b, z]
+               for a in (-size[0] / 2, size[0] / 2) for b in (-size[1] / 2, size[1] / 2)
+               for z in (0.0, height)]
+    uv = np.array([project(p, camera)[:2] for p in corners], dtype=np.float32)
+    mask = np.zeros((camera.height, camera.width), np.uint8)
+    cv2.fillConvexPoly(mask, np.round(cv2.convexHull(uv)).astype(np.int32), 1)
+    (grasp,) = grasps_from_mask(mask)
+    return dataclasses.replace(grasp, label="box")
+
+
+@pytest.mark.parametrize("centre, size, height, tolerance", [
+    ((0.58, 0.12), (0.08, 0.05), 0.05, 2e-3),  # a block near the image centre
+    ((0.70, -0.18), (0.07, 0.07), 0.10, 5e-3),  # a pear's size, far off the camera's axis
+])
+def test_grasp_pose_from_the_silhouette_and_depth_with_holes(camera, centre, size, height, tolerance):
+    """The tcp goes to the object's centre, not to where the ray through the silhouette's centre
+    meets the object's top (for the tall box 1.25 cm towards the camera's axis)."""
+    yaw = math.radians(25)
+    depth = synthetic_depth(camera, centre, yaw, size, box_height=height)
+    u, v, _ = project([*centre, height], camera)
     depth[int(v) - 3:int(v) + 3, int(u) - 3:int(u) + 3] = np.nan  # holes: no return
     depth[int(v) + 5, :] = np.inf
     depth[int(v) - 6, :] = 0.0
-    # The box's long side (world direction yaw) in the image, where right is -y and down is -x.
-    theta = math.atan2(-math.cos(yaw), -math.sin(yaw))
-    theta = (theta + math.pi / 2) % math.pi - math.pi / 2
-    px_per_m = camera.fx / d
-    grasp = Grasp(u, v, theta, size[0] * px_per_m, size[1] * px_per_m, label="box")
-    pose = grasp_to_pose(grasp, depth, camera)
-    assert pose.top_z == pytest.approx(0.05, abs=2e-3)
-    assert pose.width_m == pytest.approx(0.05, abs=2e-3)
+    pose = grasp_to_pose(silhouette_grasp(camera, centre, yaw, size, height), depth, camera)
+    assert pose.top_z == pytest.approx(height, abs=2e-3)
+    # the silhouette is wider than the top: its sides show
+    assert size[1] - 1e-3 < pose.width_m < size[1] + 0.02
     assert pose.opening_m > pose.width_m + 0.01
     p = pose.X_WG.translation()
-    np.testing.assert_allclose(p[:2], centre, atol=2e-3)
-    assert 0.02 < p[2] < 0.05  # between the table and the top, fingertips clear of the table
+    np.testing.assert_allclose(p[:2], centre, atol=tolerance)
+    assert 0.02 < p[2] < height  # between the table and the top, fingertips clear of the table
     R = pose.X_WG.rotation().matrix()
     np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-9)  # pointing down
-    short_side = [-math.sin(yaw), math.cos(yaw), 0.0]
-    assert abs(np.dot(R[:, 1], short_side)) == pytest.approx(1.0, abs=1e-6)  # closes across it
+    if size[0] > size[1]:
+        short_side = [-math.sin(yaw), math.cos(yaw), 0.0]
+        assert abs(np.dot(R[:, 1], short_side)) == pytest.approx(1.0, abs=0.02)  # closes across it
 
 
 def test_grasp_pose_without_depth_is_an_error(camera):
@@ -145,11 +164,19 @@ def test_pick_and_place_trajectory_respects_limits_and_clears_the_table(ik):
     X = ik.tcp_pose(plan.desired_state(plan.keyframe_times["place"])[:6])
     np.testing.assert_allclose(X.translation()[:2], [0.62, -0.18], atol=2e-3)
     assert X.translation()[2] > 0.09 + 0.028
-    # Jaws: open on the approach, closed from `close` until `release`, then open.
-    assert plan.gripper_opening(plan.keyframe_times["grasp"] - 0.1) == pytest.approx(0.075)
-    assert plan.gripper_opening(plan.keyframe_times["lift"]) == 0.0
-    assert plan.gripper_opening(plan.keyframe_times["transport"] + 0.1) == 0.0
+    # Jaws: open on the approach, closed by `close` and until `release`, then open.
+    times = plan.keyframe_times
+    assert plan.gripper_opening(times["grasp"] - 0.1) == pytest.approx(0.075)
+    assert plan.gripper_opening(times["grasp"]) == pytest.approx(0.075)  # still open at the grasp
+    assert plan.gripper_opening(times["close"]) == 0.0
+    assert plan.gripper_opening(times["transport"] + 0.1) == 0.0
+    assert plan.gripper_opening(times["place"]) == 0.0
+    assert plan.gripper_opening(times["release"]) == pytest.approx(0.075)
     assert plan.gripper_opening(plan.duration) == pytest.approx(0.075)
+    # ... and they move no faster than the configured jaw speed (nor snap shut on the object)
+    t = np.linspace(0.0, plan.duration, 4001)
+    rate = np.abs(np.diff([plan.gripper_opening(ti) for ti in t])) / np.diff(t)
+    assert rate.max() <= config.jaw_speed * 1.001
 
 
 def test_symmetric_grasp_picks_the_yaw_that_turns_the_wrist_less(ik):

@@ -112,6 +112,21 @@ def object_top_height(grasp: Grasp, depth_image: np.ndarray, camera: CameraModel
     return float(np.percentile(heights, TOP_PERCENTILE))
 
 
+def object_centre(grasp: Grasp, top_z: float, camera: CameraModel) -> np.ndarray:
+    """The centre (x, y) in the world (m) of the object whose silhouette the rectangle bounds and
+    whose top is ``top_z`` above the table: the rectangle's centre seen at half that height.
+
+    A silhouette is the whole object's projection, from its top (seen nearer, so farther from
+    the image centre) to its foot on the table, so the ray through its centre crosses the
+    object's vertical axis at about half its height. Seen at the top's depth instead, the
+    centre is pulled towards the point below the camera by about offset * (height / 2) /
+    depth: 8 mm for a 9 cm pear 18 cm off the camera's axis, enough to push it aside when the
+    first jaw reaches it, so that it hangs tilted and topples when placed.
+    """
+    depth = depth_for_height(grasp.x, grasp.y, top_z / 2, camera)
+    return pixel_to_world(grasp.x, grasp.y, depth, camera)[:2].copy()
+
+
 def image_direction_in_world(angle: float, camera: CameraModel) -> np.ndarray:
     """The horizontal world unit vector (3,) of image direction ``angle`` (radians from +u
     towards +v), for a camera looking down at the table."""
@@ -156,17 +171,16 @@ def grasp_to_pose(grasp: Grasp, depth_image: np.ndarray, camera: CameraModel,
                   max_opening: float = 0.11, margin: float = OPENING_MARGIN) -> GraspPose:
     """The top-down gripper pose that grasps the object under ``grasp``.
 
-    The object's top comes from the depth image (see ``object_top_height``); its centre is the
-    rectangle's centre seen at the depth of its top; the fingers close across the rectangle's
-    short side, whose length in metres (at the top's depth) plus ``margin`` is the opening,
-    capped at ``max_opening``. Raises ValueError when the rectangle has no depth above the table.
+    The object's top comes from the depth image (see ``object_top_height``), its centre from
+    ``object_centre``; the fingers close across the rectangle's short side, whose length in
+    metres (at the top's depth) plus ``margin`` is the opening, capped at ``max_opening``.
+    Raises ValueError when the rectangle has no depth above the table.
     """
     top_z = object_top_height(grasp, depth_image, camera)
     if top_z is None:
         raise ValueError(f"no valid depth above the table inside the {grasp.label or 'grasp'} "
                          f"rectangle at pixel ({grasp.x:.0f}, {grasp.y:.0f})")
     depth_top = depth_for_height(grasp.x, grasp.y, top_z, camera)
-    p_W_top = pixel_to_world(grasp.x, grasp.y, depth_top, camera)
     closing = grasp.closing_angle
     half = grasp.opening_px / 2
     ends = [pixel_to_world(grasp.x + sign * half * math.cos(closing),
@@ -174,18 +188,18 @@ def grasp_to_pose(grasp: Grasp, depth_image: np.ndarray, camera: CameraModel,
             for sign in (-1.0, 1.0)]
     width_m = float(np.linalg.norm(ends[1] - ends[0]))
     closing_W = image_direction_in_world(closing, camera)
-    p_WG = np.array([p_W_top[0], p_W_top[1], grasp_height(top_z)])
+    p_WG = np.array([*object_centre(grasp, top_z, camera), grasp_height(top_z)])
     return GraspPose(X_WG=RigidTransform(top_down_rotation(closing_W), p_WG),
                      opening_m=min(width_m + margin, max_opening), top_z=top_z, width_m=width_m)
 
 
 def surface_point(grasp: Grasp, depth_image: np.ndarray,
                   camera: CameraModel) -> tuple[np.ndarray, float]:
-    """The centre (x, y) of the object under ``grasp`` in the world (m) and its top's height,
-    as a target to place something on or into. Raises ValueError without valid depth."""
+    """The centre (x, y) of the object under ``grasp`` in the world (m, ``object_centre``) and
+    its top's height, as a target to place something on or into. Raises ValueError without
+    valid depth."""
     top_z = object_top_height(grasp, depth_image, camera)
     if top_z is None:
         raise ValueError(f"no valid depth above the table inside the {grasp.label or 'target'} "
                          f"rectangle at pixel ({grasp.x:.0f}, {grasp.y:.0f})")
-    p_W = pixel_to_world(grasp.x, grasp.y, depth_for_height(grasp.x, grasp.y, top_z, camera), camera)
-    return p_W[:2].copy(), top_z
+    return object_centre(grasp, top_z, camera), top_z

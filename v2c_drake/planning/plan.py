@@ -74,6 +74,7 @@ class PlanConfig:
     approach_s: float = 1.0  # least duration of the moves down to and up from a grasp or place
     close_s: float = 0.8  # jaws closing
     release_s: float = 0.6  # jaws opening
+    jaw_speed: float = 0.15  # m/s: how fast the commanded opening changes (each finger half of it)
     speed_fraction: float = 0.5  # of the UR5's joint velocity limits
     path_check_dt: float = 0.05  # the planned path is checked against the table at this step
 
@@ -182,7 +183,7 @@ def plan_keyframes(ik: ArmIk, q_start: np.ndarray, keyframes: list[Keyframe],
                 qs, names = qs + [q_start], names + ["home"]
                 openings, durations = openings + [openings[-1]], durations + [config.move_s]
             plan = time_keyframes(q_start, names, qs, openings, durations, ik.velocity_limits,
-                                  config.speed_fraction)
+                                  config.speed_fraction, config.jaw_speed)
             check_path(ik, plan, config.path_check_dt)
             return plan
         except PlanningFailure as error:

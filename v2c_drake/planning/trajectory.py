@@ -3,8 +3,11 @@
 Between consecutive keyframes the joints follow a cubic with zero velocity at both ends (the arm
 stops at every keyframe). A segment of duration T moving joint i by dq_i peaks at velocity
 1.5 dq_i / T, so T is chosen as the smallest duration, not below the keyframe's own minimum, that
-keeps every joint within ``speed_fraction`` of its velocity limit. The gripper command is held
-constant over each segment at the opening of the keyframe it leads to.
+keeps every joint within ``speed_fraction`` of its velocity limit. The gripper command moves at
+the start of each segment from the previous keyframe's opening to the opening of the keyframe the
+segment leads to, at ``jaw_speed`` (or faster, to finish within the segment), then holds it.
+Jaws that snap shut strike the object: the first finger to arrive knocks it aside before the
+other one catches it.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ CUBIC_PEAK_TO_MEAN = 1.5
 @dataclasses.dataclass(frozen=True)
 class ArmPlan:
     """A timed plan from t = 0: ``q`` the UR5 joint trajectory (6, rad), ``opening`` the jaw
-    command (1, m, zero-order hold), ``keyframe_times`` name -> the time (s) each keyframe is
+    command (1, m, piecewise linear), ``keyframe_times`` name -> the time (s) each keyframe is
     reached (its segment's end)."""
 
     q: PiecewisePolynomial
@@ -52,10 +55,12 @@ def segment_duration(q_from: np.ndarray, q_to: np.ndarray, velocity_limits: np.n
 
 def time_keyframes(q_start: np.ndarray, names: list[str], qs: list[np.ndarray],
                    openings: list[float], min_durations: list[float],
-                   velocity_limits: np.ndarray, speed_fraction: float = 0.5) -> ArmPlan:
+                   velocity_limits: np.ndarray, speed_fraction: float = 0.5,
+                   jaw_speed: float = 0.15) -> ArmPlan:
     """The timed plan from ``q_start`` through keyframes ``qs`` (named ``names``), each reached
-    no sooner than its ``min_durations`` entry after the previous one, the gripper commanded to
-    ``openings[k]`` on the way to keyframe k (the last one's held after the end)."""
+    no sooner than its ``min_durations`` entry after the previous one, the gripper's opening
+    moving to ``openings[k]`` at ``jaw_speed`` (m/s) on the way to keyframe k (the last one's
+    held after the end)."""
     times = [0.0]
     samples = [np.asarray(q_start, dtype=float)]
     keyframe_times = {}
@@ -67,7 +72,19 @@ def time_keyframes(q_start: np.ndarray, names: list[str], qs: list[np.ndarray],
     breaks = np.array(times)
     q_samples = np.column_stack(samples)
     q_traj = PiecewisePolynomial.CubicHermite(breaks, q_samples, np.zeros_like(q_samples))
-    # Zero-order hold: the value on [t_k, t_k+1) is sample k, the opening on the way to keyframe k.
-    opening_samples = np.array([list(openings) + [openings[-1]]], dtype=float)
-    opening_traj = PiecewisePolynomial.ZeroOrderHold(breaks, opening_samples)
+    # Piecewise linear: segment k (from times[k]) ramps from keyframe k-1's opening to keyframe k's.
+    opening_times, opening_values = [0.0], [openings[0]]
+    for k, opening in enumerate(openings):
+        ramp = abs(opening - opening_values[-1]) / jaw_speed
+        if ramp == 0:
+            continue
+        if times[k] > opening_times[-1]:
+            opening_times.append(times[k])  # held until the segment starts
+            opening_values.append(opening_values[-1])
+        opening_times.append(times[k] + min(ramp, times[k + 1] - times[k]))
+        opening_values.append(opening)
+    if times[-1] > opening_times[-1]:
+        opening_times.append(times[-1])
+        opening_values.append(opening_values[-1])
+    opening_traj = PiecewisePolynomial.FirstOrderHold(opening_times, np.array([opening_values]))
     return ArmPlan(q=q_traj, opening=opening_traj, keyframe_times=keyframe_times)
