@@ -17,7 +17,7 @@ from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig
 from v2c_drake.labels import CATEGORY_NAMES
-from v2c_drake.synth.gnet_scenes import generate_dataset, split_by_batch
+from v2c_drake.synth.gnet_scenes import contiguous_parts, generate_dataset
 
 torch.set_num_threads(1)
 
@@ -98,14 +98,14 @@ def test_shards_equal_a_single_run(dataset, tmp_path):
     assert files(tmp_path) == files(dataset)
 
 
-def test_workers_take_whole_batches():
-    """Each worker builds a batch's scene once: no batch is split between workers, every pending
-    image goes to exactly one, and the batches are dealt out in turn."""
-    pending = [3, 4, 7, 10, 11, 12, 25, 26]  # batches of 5: {0: 3 4} {1: 7} {2: 10 11 12} {5: 25 26}
-    assert split_by_batch(pending, 5, 2) == [[3, 4, 10, 11, 12], [7, 25, 26]]
-    assert split_by_batch(pending, 5, 8) == [[3, 4], [7], [10, 11, 12], [25, 26]]
-    assert split_by_batch(pending, 50, 2) == [pending]
-    assert split_by_batch([], 5, 2) == []
+def test_workers_take_runs_of_consecutive_images():
+    """Every pending image goes to exactly one worker, the workers' shares differ by at most one
+    image, and each share is consecutive, so a worker builds only the batches it renders."""
+    pending = [3, 4, 7, 10, 11, 12, 25, 26]
+    assert contiguous_parts(pending, 3) == [[3, 4, 7], [10, 11, 12], [25, 26]]
+    assert contiguous_parts(pending, 1) == [pending]
+    assert contiguous_parts(pending[:2], 4) == [[3], [4]]
+    assert contiguous_parts([], 2) == []
 
 
 def test_reader_batches_go_into_the_loss(dataset):

@@ -6,7 +6,7 @@ seed and its index), so shards together write exactly the files of one run. ``ru
 runs a function once per worker, each call with its own arguments, in a fresh (spawned: Drake's
 renderer and torch are not fork-safe) process. The demonstrations split a shard among k workers
 with ``worker_shards`` (worker w taking (i + n w, n k)); the GNet images, which share a scene
-per batch of 50, split it by whole batches (``gnet_scenes.split_by_batch``).
+per batch of 50, split it into runs of consecutive images (``gnet_scenes.contiguous_parts``).
 
 The workers render with Mesa's llvmpipe in their own thread (``LP_NUM_THREADS=0`` unless the
 caller's environment sets it): one worker per core already keeps every core busy, and

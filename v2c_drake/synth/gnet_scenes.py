@@ -388,15 +388,15 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     format of ``v2c_drake.data.gnet_dataset``), skipping complete ones. Image i belongs to batch
     i // batch_size, whose pool, table and lights come from ``batch_rng(seed, batch)``, and its
     own draws from ``image_rng(seed, i)``, so any sharding gives the same files. ``workers`` > 1
-    renders the images in that many processes (``v2c_drake.parallel``), each taking whole
-    batches (``split_by_batch``) so that no two build the same batch. Returns (rendered,
-    skipped)."""
+    renders the images in that many processes (``v2c_drake.parallel``), each taking a run of
+    consecutive images (``contiguous_parts``), so that each builds only the batches it renders.
+    Returns (rendered, skipped)."""
     from v2c_drake.data.gnet_dataset import is_complete
 
     out = pathlib.Path(out)
     todo = range(shard[0], images, shard[1])
     pending = [i for i in todo if not is_complete(out, i)]
-    parts = split_by_batch(pending, batch_size, workers)
+    parts = contiguous_parts(pending, workers)
     if len(parts) > 1:
         from v2c_drake.parallel import run_workers
 
@@ -407,16 +407,18 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     return len(pending), len(todo) - len(pending)
 
 
-def split_by_batch(indices: list[int], batch_size: int, parts: int) -> list[list[int]]:
-    """``indices`` (ascending) split into at most ``parts`` non-empty lists of whole batches
-    (batch = index // batch_size), the batches dealt out in turn."""
-    batches: dict[int, list[int]] = {}
-    for i in indices:
-        batches.setdefault(i // batch_size, []).append(i)
-    split = [[] for _ in range(parts)]
-    for k, batch in enumerate(batches.values()):
-        split[k % parts] += batch
-    return [part for part in split if part]
+def contiguous_parts(indices: list[int], parts: int) -> list[list[int]]:
+    """``indices`` (ascending) cut into at most ``parts`` non-empty runs of consecutive entries,
+    their lengths differing by at most one. A worker given a run builds each batch's scene once;
+    a batch cut between two runs is built by both."""
+    size, extra = divmod(len(indices), parts)
+    runs, start = [], 0
+    for k in range(parts):
+        end = start + size + (k < extra)
+        if end > start:
+            runs.append(indices[start:end])
+        start = end
+    return runs
 
 
 def render_images(out: pathlib.Path, indices: list[int], seed: int, batch_size: int = BATCH_SIZE,
