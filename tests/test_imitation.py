@@ -1,5 +1,5 @@
 """The whole diagram: a demonstration watched, captioned and carried out (oracle blocks), a
-demonstration the robot must not act on, and the verdict on a task the detector misled."""
+demonstration the robot must not act on, and the verdict: the demonstrated task, judged."""
 
 import dataclasses
 import json
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from v2c_drake import cli
+from v2c_drake import cli, labels
 from systems.station import make_station, ur5_default_state
 from v2c_drake.commands import PickPlace
 from v2c_drake.imitation import _judge, demonstration_clip, run_scenario, run_step
@@ -73,15 +73,33 @@ def test_an_object_the_robot_cannot_see_gives_idle_and_no_motion(stack_blocks, t
     np.testing.assert_allclose(positions[:6], home, atol=1e-3)
 
 
-@pytest.mark.parametrize("task, missing", [(PickPlace("kiwi", "on", "blue_block"), "kiwi"),
-                                           (PickPlace("red_block", "into", "red_cup"), "red_cup")])
-def test_a_task_on_an_object_the_detector_invented_is_an_interpreter_failure(stack_blocks, task, missing):
-    # The detector gave a table object another category's label and the robot acted on it: the
-    # verdict names the missing object instead of failing on it.
-    poses = {p.name: RigidTransform([p.x, p.y, 0.0]) for p in resolve_placements(stack_blocks)}
-    success, stage, reason = _judge(task, stack_blocks, poses, poses)
+def start_poses(scenario):
+    return {p.name: RigidTransform([p.x, p.y, 0.0]) for p in resolve_placements(scenario)}
+
+
+def test_a_demonstrated_object_that_is_not_on_the_table_is_an_interpreter_failure(stack_blocks):
+    poses = start_poses(stack_blocks)
+    success, stage, reason = _judge("righthand put red_block into red_cup", False, stack_blocks,
+                                    poses, poses)
     assert (success, stage) == (False, "interpreter")
-    assert f"no {missing} on the table" in reason
+    assert "no red_cup on the table" in reason
+
+
+def test_the_demonstrated_task_is_judged_not_the_understood_one(stack_blocks):
+    """The red block ends on the blue one. Demonstrated was the green block: a robot that did
+    what a wrong caption said failed, at the caption. A caption wrong only in its hand word
+    led to the demonstrated result: a success. A wait demonstrated and a task carried out: a
+    failure."""
+    start = start_poses(stack_blocks)
+    end = dict(start)
+    blue_top = labels.category("blue_block").support_height
+    end["red_block"] = RigidTransform(start["blue_block"].translation() + [0.0, 0.0, blue_top])
+    success, stage, reason = _judge("righthand stack green_block on blue_block", True, stack_blocks,
+                                    start, end)
+    assert (success, stage) == (False, "caption") and "green_block" in reason
+    assert _judge("lefthand stack red_block on blue_block", True, stack_blocks, start, end)[:2] \
+        == (True, None)
+    assert _judge("righthand wait", True, stack_blocks, start, end)[:2] == (False, "caption")
 
 
 def test_two_demonstrations_in_order_build_a_three_block_tower():

@@ -4,8 +4,9 @@ For each demonstration in order: its clip (the scenario's video file, or rendere
 synthesizer from the scenario's table and the demonstrated command) plays into the captioner;
 when it ends, the sentence goes through the interpreter to the planner, which finds the grasps in
 the robot camera's image and carries the task out. Each step's diagram starts from the world as
-the step before left it. Success is judged from the final simulated state: the object rests
-on or in its target as demonstrated (``evaluation.placement``).
+the step before left it. Success is judged from the final simulated state: the demonstrated
+object rests on or in the demonstrated target (``evaluation.placement``), whatever the robot
+understood.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pydrake.systems.analysis import Simulator
 
 from systems.imitation import make_imitation_diagram
 from systems.pick_place_planner import DONE, FAILED
-from v2c_drake.commands import Idle, PickPlace, parse
+from v2c_drake.commands import Idle, PickPlace, parse, task_for
 from v2c_drake.evaluation.contact_sheet import clip_vdm, sheet_row, write_sheet
 from v2c_drake.evaluation.placement import judge_placement
 from v2c_drake.io import write_text_atomic
@@ -132,18 +133,32 @@ def _object_poses(diagram, context, scenario: Scenario) -> dict:
         for name in _categories_by_instance(scenario)}
 
 
-def _judge(task: PickPlace, scenario: Scenario, start: dict, end: dict) -> tuple[bool, str, str]:
-    """(success, stage, reason) of a finished pick-and-place, from the objects' poses (``start``,
-    ``end``: object instance name -> X_WO). A task whose object or target is not on the table
-    (the grasp detector gave that label to something else) fails at the interpreter stage,
-    which grounds the command in the detections."""
+def _judge(demonstrated: str, caption_wrong: bool, scenario: Scenario, start: dict,
+           end: dict) -> tuple[bool, str | None, str]:
+    """(success, stage, reason) of a step whose plan ran, from the objects' poses (``start``,
+    ``end``: object instance name -> X_WO).
+
+    The demonstrated task is judged, not the one the robot understood: a wrong caption that
+    the robot carried out faithfully moved the wrong object, and fails at the caption stage
+    (as every failure after a wrong caption does). A demonstrated object or target that is not
+    on the table fails at the interpreter stage, which grounds the command in the detections.
+    """
+    task = task_for(parse(demonstrated))
+    if isinstance(task, Idle):
+        return False, "caption", "a wait was demonstrated, but the robot carried out a task"
+    success, stage, reason = _judge_placement(task, scenario, start, end)
+    return success, ("caption" if caption_wrong and not success else stage), reason
+
+
+def _judge_placement(task: PickPlace, scenario: Scenario, start: dict,
+                     end: dict) -> tuple[bool, str | None, str]:
+    """(success, stage, reason) of ``task`` from the objects' poses (see ``_judge``)."""
     categories = _categories_by_instance(scenario)
     objects = [n for n, c in categories.items() if c == task.obj]
     targets = [n for n, c in categories.items() if c == task.target]
     for category, present in ((task.obj, objects), (task.target, targets)):
         if not present:
-            return False, "interpreter", f"there is no {category} on the table: the detector's " \
-                f"{category} was something else"
+            return False, "interpreter", f"there is no {category} on the table"
     verdicts = [judge_placement(task.obj, end[o], task.target, end[t])
                 for o in objects for t in targets if o != t]
     for verdict in verdicts:
@@ -217,10 +232,9 @@ def run_step(scenario: Scenario, index: int, positions: np.ndarray | None,
         log(f"[{index + 1}] {report.reason}; the arm stayed where it was")
         return report, plant.GetPositions(plant_context), context.get_time()
     simulator.AdvanceTo(context.get_time() + SETTLE_S)
-    success, stage, reason = _judge(task, scenario, start, _object_poses(diagram, context, scenario))
-    report.success, report.reason = success, reason
-    report.stage = "caption" if caption_wrong and not success else stage
-    log(f"[{index + 1}] {'success' if success else 'failure'}: {reason}")
+    report.success, report.stage, report.reason = _judge(
+        demonstrated, caption_wrong, scenario, start, _object_poses(diagram, context, scenario))
+    log(f"[{index + 1}] {'success' if report.success else 'failure'}: {report.reason}")
     return report, plant.GetPositions(plant_context), context.get_time()
 
 
