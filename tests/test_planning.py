@@ -7,7 +7,7 @@ import math
 import cv2
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 
 from systems.station import make_control_plant
 from v2c_drake.gnet.grasp import Grasp, grasps_from_mask
@@ -139,6 +139,18 @@ def test_ik_reaches_poses_across_the_workspace(ik):
 def grasp_at(x, y, yaw, top=0.05, width=0.05):
     X_WG = RigidTransform(top_down_rotation([-math.sin(yaw), math.cos(yaw), 0]), [x, y, 0.028])
     return GraspPose(X_WG=X_WG, opening_m=width + 0.025, top_z=top, width_m=width)
+
+
+def test_a_lift_keeps_the_arm_on_its_branch(ik):
+    """A 16 cm lift for which SNOPT, started at the seed, flipped the wrist by pi (task 12 of
+    `v2c eval tasks`, the arm then swung the block through the air): every joint stays near."""
+    q_close = np.array([0.2729081376296922, -1.3525441519916444, 2.047437263291535,
+                        -2.248237330076153, -1.5709095799853285, 0.6532463602120535])
+    c, s = 0.37139059446143247, 0.9284767236423237
+    R_WG = RotationMatrix(np.array([[-c, -s, 0.0], [-s, c, 0.0], [0.0, 0.0, -1.0]]))
+    result = ik.solve(RigidTransform(R_WG, [0.43574681404406146, 0.2345603619415618, 0.188]), q_close)
+    assert result.success
+    assert np.abs(result.q - q_close).max() < 0.5
 
 
 def test_pick_and_place_trajectory_respects_limits_and_clears_the_table(ik):

@@ -24,6 +24,10 @@ from pydrake.solvers import Solve
 from v2c_drake.planning.grasp_pose import FINGERTIP_BELOW_TCP
 
 TCP_FRAME = "tcp"
+# A solution that moves a joint further than this from its seed (rad) is tried again from a
+# start RESTART_OFFSET (rad, every joint) beside the seed (``ArmIk.solve``).
+RESTART_JUMP = 1.0
+RESTART_OFFSET = 1e-3
 # Points kept above the table: (frame, point in that frame (m), lowest z in the world (m)).
 CLEARANCE_POINTS = (
     ("left_pad", (0.0, 0.0, FINGERTIP_BELOW_TCP), 0.004),
@@ -128,6 +132,15 @@ class ArmIk:
         prog.AddQuadraticErrorCost(self.cost_weight * np.eye(6), seed[:6], q[:6])
         prog.SetInitialGuess(q, seed)
         result = Solve(prog)
+        if np.abs(result.GetSolution(q)[:6] - seed[:6]).max() > RESTART_JUMP:
+            # SNOPT started at the seed sometimes converges to a far branch of the arm's
+            # kinematics (a 16 cm lift that flips the wrist by pi); a start just beside the seed
+            # finds the near one. The solution nearer the seed (the lower cost) is kept.
+            prog.SetInitialGuess(q, seed + RESTART_OFFSET)
+            second = Solve(prog)
+            if second.is_success() and (not result.is_success() or
+                                        second.get_optimal_cost() < result.get_optimal_cost()):
+                result = second
         q_sol = result.GetSolution(q)[:6]
         X = self.tcp_pose(q_sol)
         position_error = float(np.linalg.norm(X.translation() - p))
