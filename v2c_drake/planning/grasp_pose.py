@@ -120,7 +120,7 @@ def object_centre(grasp: Grasp, top_z: float, camera: CameraModel) -> np.ndarray
     the image centre) to its foot on the table, so the ray through its centre crosses the
     object's vertical axis at about half its height. Seen at the top's depth instead, the
     centre is pulled towards the point below the camera by about offset * (height / 2) /
-    depth: 8 mm for a 9 cm pear 18 cm off the camera's axis, enough to push it aside when the
+    depth: 8 mm for a 10 cm pear 18 cm off the camera's axis, enough to push it aside when the
     first jaw reaches it, so that it hangs tilted and topples when placed.
     """
     depth = depth_for_height(grasp.x, grasp.y, top_z / 2, camera)

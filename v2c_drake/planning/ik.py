@@ -25,7 +25,8 @@ from v2c_drake.planning.grasp_pose import FINGERTIP_BELOW_TCP
 
 TCP_FRAME = "tcp"
 # A solution that moves a joint further than this from its seed (rad) is tried again from a
-# start RESTART_OFFSET (rad, every joint) beside the seed (``ArmIk.solve``).
+# start RESTART_OFFSET (rad, every joint: the fingers are held at zero by a constraint) beside
+# the seed (``ArmIk.solve``).
 RESTART_JUMP = 1.0
 RESTART_OFFSET = 1e-3
 # Points kept above the table: (frame, point in that frame (m), lowest z in the world (m)).

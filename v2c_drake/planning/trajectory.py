@@ -55,8 +55,7 @@ def segment_duration(q_from: np.ndarray, q_to: np.ndarray, velocity_limits: np.n
 
 def time_keyframes(q_start: np.ndarray, names: list[str], qs: list[np.ndarray],
                    openings: list[float], min_durations: list[float],
-                   velocity_limits: np.ndarray, speed_fraction: float = 0.5,
-                   jaw_speed: float = 0.15) -> ArmPlan:
+                   velocity_limits: np.ndarray, speed_fraction: float, jaw_speed: float) -> ArmPlan:
     """The timed plan from ``q_start`` through keyframes ``qs`` (named ``names``), each reached
     no sooner than its ``min_durations`` entry after the previous one, the gripper's opening
     moving to ``openings[k]`` at ``jaw_speed`` (m/s) on the way to keyframe k (the last one's
