@@ -17,7 +17,8 @@ from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig
 from v2c_drake.labels import CATEGORY_NAMES
-from v2c_drake.synth.gnet_scenes import contiguous_parts, generate_dataset
+from v2c_drake.parallel import contiguous_parts
+from v2c_drake.synth.gnet_scenes import generate_dataset
 
 torch.set_num_threads(1)
 

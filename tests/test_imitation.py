@@ -10,7 +10,6 @@ from pydrake.math import RigidTransform
 
 from v2c_drake import cli, labels
 from systems.station import make_station, ur5_default_state
-from v2c_drake.commands import PickPlace
 from v2c_drake.imitation import _judge, demonstration_clip, run_scenario, run_step
 from v2c_drake.scenario import (REPO_ROOT, DemonstrationConfig, OracleCaption, OracleGrasps,
                                 load_scenario, resolve_placements)

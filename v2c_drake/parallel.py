@@ -6,7 +6,7 @@ seed and its index), so shards together write exactly the files of one run. ``ru
 runs a function once per worker, each call with its own arguments, in a fresh (spawned: Drake's
 renderer and torch are not fork-safe) process. The demonstrations split a shard among k workers
 with ``worker_shards`` (worker w taking (i + n w, n k)); the GNet images, which share a scene
-per batch of 50, split it into runs of consecutive images (``gnet_scenes.contiguous_parts``).
+per batch of 50, split it into runs of consecutive images (``contiguous_parts``).
 
 The workers render with Mesa's llvmpipe in their own thread (``LP_NUM_THREADS=0`` unless the
 caller's environment sets it): one worker per core already keeps every core busy, and
@@ -58,6 +58,20 @@ def worker_shards(shard: tuple[int, int], workers: int) -> list[tuple[int, int]]
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     return [(i + n * w, n * workers) for w in range(workers)]
+
+
+def contiguous_parts(indices: list[int], parts: int) -> list[list[int]]:
+    """``indices`` (ascending) cut into at most ``parts`` non-empty runs of consecutive entries,
+    their lengths differing by at most one. A GNet data worker given a run builds each batch's
+    scene once; a batch cut between two runs is built by both."""
+    size, extra = divmod(len(indices), parts)
+    runs, start = [], 0
+    for k in range(parts):
+        end = start + size + (k < extra)
+        if end > start:
+            runs.append(indices[start:end])
+        start = end
+    return runs
 
 
 def _render_in_one_thread() -> None:

@@ -54,6 +54,7 @@ from pydrake.systems.sensors import CameraConfig
 
 from v2c_drake import labels
 from v2c_drake.gnet.grasp import Grasp, grasps_from_instance_image
+from v2c_drake.parallel import contiguous_parts, default_workers, run_workers
 from v2c_drake.scenario import DEFAULT_SCENARIO, TABLE_X, TABLE_Y, load_scenario
 from v2c_drake.synth.visual_sdf import object_sdf
 
@@ -388,9 +389,9 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     format of ``v2c_drake.data.gnet_dataset``), skipping complete ones. Image i belongs to batch
     i // batch_size, whose pool, table and lights come from ``batch_rng(seed, batch)``, and its
     own draws from ``image_rng(seed, i)``, so any sharding gives the same files. ``workers`` > 1
-    renders the images in that many processes (``v2c_drake.parallel``), each taking a run of
-    consecutive images (``contiguous_parts``), so that each builds only the batches it renders.
-    Returns (rendered, skipped)."""
+    renders the images in that many processes, each taking a run of consecutive images
+    (``parallel.contiguous_parts``), so that each builds only the batches it renders. Returns
+    (rendered, skipped)."""
     from v2c_drake.data.gnet_dataset import is_complete
 
     out = pathlib.Path(out)
@@ -398,27 +399,11 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     pending = [i for i in todo if not is_complete(out, i)]
     parts = contiguous_parts(pending, workers)
     if len(parts) > 1:
-        from v2c_drake.parallel import run_workers
-
         run_workers(render_images, [{"indices": part} for part in parts], out=out, seed=seed,
                     batch_size=batch_size, progress=progress)
     elif parts:
         render_images(out, parts[0], seed, batch_size, progress)
     return len(pending), len(todo) - len(pending)
-
-
-def contiguous_parts(indices: list[int], parts: int) -> list[list[int]]:
-    """``indices`` (ascending) cut into at most ``parts`` non-empty runs of consecutive entries,
-    their lengths differing by at most one. A worker given a run builds each batch's scene once;
-    a batch cut between two runs is built by both."""
-    size, extra = divmod(len(indices), parts)
-    runs, start = [], 0
-    for k in range(parts):
-        end = start + size + (k < extra)
-        if end > start:
-            runs.append(indices[start:end])
-        start = end
-    return runs
 
 
 def render_images(out: pathlib.Path, indices: list[int], seed: int, batch_size: int = BATCH_SIZE,
@@ -442,8 +427,6 @@ def synth_images_per_s(images: int = 200, workers: int | None = None) -> float:
     pool built once, then each image posed, rendered, noised, labelled and written) into a
     temporary directory, the workers' start-up included."""
     import time
-
-    from v2c_drake.parallel import default_workers
 
     with tempfile.TemporaryDirectory(prefix="v2c_gnet_bench_") as tmp:
         t0 = time.perf_counter()
