@@ -10,7 +10,7 @@ from v2c_drake.parallel import check_workers, parse_shard
 # From a tiny run on 2 shared cores (docs/design.md, "Distribution shifts"): about 0.6 s per GNet
 # image (render + evaluate), 7-17 s per grasp trial, 2.5 s per caption clip (render + CNet and
 # V2C), 7-16 s per imitation task, and 5-10 s of loading per step; 26 steps in all.
-TIME_HELP = "at the default sizes the suite takes about 40 minutes on 2 cores (--workers 2)"
+TIME_HELP = "at the default sizes the suite takes about 20 minutes on 2 cores (--workers 2)"
 
 
 def _eval_shifts(args: argparse.Namespace) -> None:

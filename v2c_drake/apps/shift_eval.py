@@ -8,7 +8,8 @@ names some), the figures the shift reaches (``Shift.figures``; the others are "-
 - ``grasp``: the grasp trials with GNet-RGBD (``grasp_trials.run_grasp_trials``),
 - ``caption``: caption exact and BLEU_4 of CNet and V2C (``caption_eval.evaluate_captions``)
   on ``clips`` clips rendered under the shift (`v2c data demos --shift`; every clip counts),
-- ``imitation``: the imitation trials with CNet + GNet-RGBD (``task_trials.run_task_trials``).
+- ``imitation``: the imitation trials with CNet + GNet-RGBD (``task_trials.run_task_trials``),
+  with the stage of each failure (caption, interpreter, ...) and the failed seeds.
 
 The networks are the shipped ones unless ``SuiteWeights`` names others (a work folder remembers
 the weights it was measured with, in ``weights.json``, and refuses others). The data sets use
@@ -22,6 +23,7 @@ present: condition x figure, with the drop from nominal in points.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import json
 import pathlib
@@ -124,7 +126,9 @@ def run_step(condition: str, figure: str, size: SuiteSize, work: pathlib.Path, w
                               progress=progress, shifts=shifts, grasp_weights=weights.gnet,
                               caption_weights=CaptionWeights(weights.cnet, weights.encoder, weights.masker),
                               device=device)
-    return {k: summary[k] for k in ("success_rate", "tasks", "successes")}
+    stages = collections.Counter(failure["stage"] for failure in summary["failures"])
+    return {**{k: summary[k] for k in ("success_rate", "tasks", "successes")},
+            "failures_by_stage": dict(sorted(stages.items())), "failed_seeds": [f["seed"] for f in summary["failures"]]}
 
 
 def run_suite(json_path: str | pathlib.Path, size: SuiteSize = SuiteSize(),
