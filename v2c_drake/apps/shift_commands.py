@@ -7,9 +7,8 @@ import argparse
 from v2c_drake.apps.arguments import add_device_argument, output_file, output_folder, positive_int, seed, shift_names
 from v2c_drake.parallel import check_workers, parse_shard
 
-# From a tiny run on 2 shared cores (docs/design.md, "Distribution shifts"): about 0.6 s per GNet
-# image (render + evaluate), 7-17 s per grasp trial, 2.5 s per caption clip (render + CNet and
-# V2C), 7-16 s per imitation task, and 5-10 s of loading per step; 26 steps in all.
+# Measured at the default sizes on the reference machine's 2 cores (docs/design.md, "Distribution
+# shifts"): the 26 steps took 18 minutes.
 TIME_HELP = "at the default sizes the suite takes about 20 minutes on 2 cores (--workers 2)"
 
 

@@ -23,7 +23,6 @@ present: condition x figure, with the drop from nominal in points.
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import json
 import pathlib
@@ -126,9 +125,8 @@ def run_step(condition: str, figure: str, size: SuiteSize, work: pathlib.Path, w
                               progress=progress, shifts=shifts, grasp_weights=weights.gnet,
                               caption_weights=CaptionWeights(weights.cnet, weights.encoder, weights.masker),
                               device=device)
-    stages = collections.Counter(failure["stage"] for failure in summary["failures"])
-    return {**{k: summary[k] for k in ("success_rate", "tasks", "successes")},
-            "failures_by_stage": dict(sorted(stages.items())), "failed_seeds": [f["seed"] for f in summary["failures"]]}
+    return {**{k: summary[k] for k in ("success_rate", "tasks", "successes", "failures_by_stage")},
+            "failed_seeds": [f["seed"] for f in summary["failures"]]}
 
 
 def run_suite(json_path: str | pathlib.Path, size: SuiteSize = SuiteSize(),

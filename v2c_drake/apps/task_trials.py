@@ -11,6 +11,7 @@ every task's scene and demonstration by ``scenario.shifted_scenario``, from the 
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import json
@@ -115,8 +116,8 @@ def run_task_trials(tasks: int, seed: int, captioner: str, perception: str,
     grasps of ``perception`` (oracle, gnet with ``input_kind``, or a competing detector under
     the oracle-localisation protocol) with ``grasp_weights`` (None: the shipped or default ones),
     the networks on ``device``;
-    returns (and writes) {"tasks", "successes", "success_rate", "failures": [{"seed", "stage",
-    "reason", ...}], ...} (with "shifts" when any)."""
+    returns (and writes) {"tasks", "successes", "success_rate", "failures_by_stage",
+    "failures": [{"seed", "stage", "reason", ...}], ...} (with "shifts" when any)."""
     shifts = check_shifts(shifts, "--shift", applies_to="imitation")
     resolve_device(device)  # a GPU this machine lacks: one line before the first task
     detector = on_device(grasp_detector_for(perception, input_kind, grasp_weights, flag="--grasp-weights"), device)
@@ -141,12 +142,12 @@ def run_task_trials(tasks: int, seed: int, captioner: str, perception: str,
     bar.close()
     ordered = [outcomes[s] for s in seeds]
     successes = sum(o["success"] for o in ordered)
+    failures = [{k: v for k, v in o.items() if k != "success"} for o in ordered if not o["success"]]
     summary = {"tasks": len(seeds), "successes": successes,
                "success_rate": successes / len(seeds) if seeds else 0.0,
                "captioner": captioner, "perception": perception, "seed": seed,
                "input": input_kind if perception == "gnet" else None,
-               "failures": [{k: v for k, v in o.items() if k != "success"}
-                            for o in ordered if not o["success"]]}
+               "failures_by_stage": failures_by_stage(failures), "failures": failures}
     if shard != (0, 1):
         summary["shard"] = f"{shard[0]}/{shard[1]}"
     if shifts:
@@ -160,6 +161,12 @@ def merge_summaries(parts: list[dict]) -> dict:
     """The report one run would write, from the reports of its shards: the counts added, the
     failures in seed order (the run's settings are the shards')."""
     tasks, successes = sum(p["tasks"] for p in parts), sum(p["successes"] for p in parts)
+    failures = sorted((f for p in parts for f in p["failures"]), key=lambda f: f["seed"])
     return {"tasks": tasks, "successes": successes,
             "success_rate": successes / tasks if tasks else 0.0,
-            "failures": sorted((f for p in parts for f in p["failures"]), key=lambda f: f["seed"])}
+            "failures_by_stage": failures_by_stage(failures), "failures": failures}
+
+
+def failures_by_stage(failures: list[dict]) -> dict[str, int]:
+    """How many of ``failures`` (a summary's) ended at each stage (caption, interpreter, ...)."""
+    return dict(sorted(collections.Counter(f["stage"] for f in failures).items()))
