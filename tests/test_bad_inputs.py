@@ -22,35 +22,32 @@ from v2c_drake.video import write_video
 GOOD = str(DEFAULT_SCENARIO)
 
 
-def _scenario(**replace: str) -> str:
-    """The default scenario's text with each ``old=new`` replacement made."""
-    text = DEFAULT_SCENARIO.read_text()
-    for old, new in replace.items():
-        assert old in text, old
-        text = text.replace(old, new)
-    return text
+def _replaced(text: str, old: str, new: str) -> str:
+    """``text`` with ``old`` (which it must hold) replaced by ``new``."""
+    assert old in text, old
+    return text.replace(old, new)
 
 
 @pytest.fixture(scope="module")
-def inputs(tmp_path_factory) -> pathlib.Path:
+def inputs(tmp_path_factory, scenario_yaml) -> pathlib.Path:
     """The prepared inputs: scenarios, data sets, weights, recipes, videos, good and bad."""
     d = tmp_path_factory.mktemp("inputs")
     (d / "empty.yaml").write_text("")
     (d / "binary.yaml").write_bytes(bytes(range(256)) * 4)
-    (d / "nan_xy.yaml").write_text(_scenario(**{"xy: [0.45, 0.16]": "xy: [.nan, 0.16]"}))
-    (d / "inf_duration.yaml").write_text(_scenario(**{"simulation_duration: 5.0": "simulation_duration: .inf"}))
-    (d / "negative_seed.yaml").write_text(_scenario(**{"random_seed: 0": "random_seed: -1"}))
-    (d / "huge_camera.yaml").write_text(_scenario(**{"width: 480": "width: 20000"}))
-    (d / "no_robot_camera.yaml").write_text(_scenario(**{"robot_camera:": "side_camera:"}))
-    (d / "bad_command.yaml").write_text(_scenario(**{
-        "- command: righthand stack red_block on blue_block":
-        "- command: righthand stack red_block on blue_block\n- command: lefthand juggle apple"}))
-    (d / "outside_model.yaml").write_text(_scenario(**{
-        "file: package://v2c_drake_models/station.dmd.yaml": "file: /etc/hostname"}))
-    (d / "no_demos.yaml").write_text(_scenario(**{
-        "demonstrations:\n- command: righthand stack red_block on blue_block\n": "demonstrations: []\n"}))
-    (d / "missing_weights.yaml").write_text(_scenario(**{"!GNetGrasps {}": "!GNetGrasps {weights: nowhere.pt}"}))
-    (d / "bad_input_kind.yaml").write_text(_scenario(**{"!GNetGrasps {}": "!GNetGrasps {input: thermal}"}))
+    # bad scenarios: the tests' inline one (conftest.py) with one part broken
+    (d / "nan_xy.yaml").write_text(scenario_yaml(objects="- {category: red_block, xy: [.nan, 0.16], yaw_deg: 20}\n"))
+    (d / "inf_duration.yaml").write_text(_replaced(scenario_yaml(), "simulation_duration: 5.0",
+                                                   "simulation_duration: .inf"))
+    (d / "negative_seed.yaml").write_text(_replaced(scenario_yaml(), "random_seed: 0", "random_seed: -1"))
+    (d / "huge_camera.yaml").write_text(_replaced(scenario_yaml(), "width: 480", "width: 20000"))
+    (d / "no_robot_camera.yaml").write_text(_replaced(scenario_yaml(), "robot_camera:", "side_camera:"))
+    (d / "bad_command.yaml").write_text(scenario_yaml(demonstrations=(
+        "righthand stack red_block on blue_block", "lefthand juggle apple")))
+    (d / "outside_model.yaml").write_text(_replaced(
+        scenario_yaml(), "file: package://v2c_drake_models/station.dmd.yaml", "file: /etc/hostname"))
+    (d / "no_demos.yaml").write_text(scenario_yaml(demonstrations=()))
+    (d / "missing_weights.yaml").write_text(scenario_yaml(grasp_detector="!GNetGrasps {weights: nowhere.pt}"))
+    (d / "bad_input_kind.yaml").write_text(scenario_yaml(grasp_detector="!GNetGrasps {input: thermal}"))
     (d / "garbage.pt").write_bytes(b"not a checkpoint")
     torch.save({"weights": torch.zeros(2)}, d / "keyless.pt")
     (d / "bad_recipe.yaml").write_text("train:\n  optimizer: {lr: fast}\n")
@@ -64,7 +61,7 @@ def inputs(tmp_path_factory) -> pathlib.Path:
         (d / name).mkdir()
         (d / name / "000000.json").write_text(record)
     (d / "demos_without_splits").mkdir()
-    (d / "unknown_shift.yaml").write_text(DEFAULT_SCENARIO.read_text() + "shifts: [camera, weather]\n")
+    (d / "unknown_shift.yaml").write_text(scenario_yaml() + "shifts: [camera, weather]\n")
     (d / "shifted_gnet").mkdir()
     (d / "shifted_gnet" / "000000.json").write_text(json.dumps({"index": 0, "seed": 0, "shifts": ["noise"]}))
     (d / "shifted_demos" / "clips").mkdir(parents=True)

@@ -25,8 +25,7 @@ VALID = [
 def test_round_trip(sentence):
     c = parse(sentence)
     assert str(c) == sentence
-    assert commands.format(c) == sentence
-    assert parse(commands.format(c)) == c
+    assert parse(str(c)) == c
     assert decode(encode(sentence)) == sentence
 
 

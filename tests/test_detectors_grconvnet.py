@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from v2c_drake.data.gnet_dataset import Example
-from v2c_drake.detectors.loss_terms import total_and_parts
+from v2c_drake.detectors.loss_terms import combine, parts
 from v2c_drake.detectors.grconvnet import (GRCONVNET_PAPER, HEIGHT_FRACTION, MAPS, GRConvNet,
                                            GRConvNetConfig, GRConvNetDataset, decode_grasps,
                                            grasp_maps, network_input)
@@ -72,12 +72,13 @@ def test_loss_falls_over_twenty_adam_steps():
     optimizer = torch.optim.Adam(net.parameters(), lr=3e-3)
     losses = []
     for _ in range(20):
-        loss, parts = total_and_parts(net.loss_terms(images, targets))
+        terms = net.loss_terms(images, targets)
+        loss, loss_parts = combine(terms), parts(terms)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(parts["total"])
-        assert set(parts) == {"total", *MAPS}
+        losses.append(loss_parts["total"])
+        assert set(loss_parts) == {"total", *MAPS}
     assert losses[-1] < 0.5 * losses[0], losses
 
 

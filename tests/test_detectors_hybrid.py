@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from v2c_drake.data.gnet_dataset import Example
-from v2c_drake.detectors.loss_terms import total_and_parts
+from v2c_drake.detectors.loss_terms import combine, parts
 from v2c_drake.detectors import anchors as A
 from v2c_drake.detectors.hybrid import (HYBRID_PAPER, HybridConfig, HybridGrasp, anchors_for, decode,
                                         targets, training_pair)
@@ -91,12 +91,13 @@ def test_loss_falls_on_tiny_synthetic_images():
     optimizer = make_optimizer(model.parameters(), OptimizerConfig(lr=3e-3))
     losses = []
     for _ in range(20):
-        loss, parts = total_and_parts(model.loss_terms(images, batch, torch.Generator().manual_seed(0)))
+        terms = model.loss_terms(images, batch, torch.Generator().manual_seed(0))
+        loss, loss_parts = combine(terms), parts(terms)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(parts["total"])
-    assert set(parts) == {"total", "grasp", "angle", "box"}
+        losses.append(loss_parts["total"])
+    assert set(loss_parts) == {"total", "grasp", "angle", "box"}
     assert losses[-1] < 0.6 * losses[0], losses
 
 
@@ -114,7 +115,7 @@ def test_dataset_images_batch_through_a_dataloader():
     assert torch.isclose(boxes, torch.tensor([99.75, 74.75, 30.0, 15.0]), atol=1e-3).all(dim=1).any()
     images, batch = next(iter(torch.utils.data.DataLoader(pairs, batch_size=2)))
     assert images.shape == (2, 3, 180, 240) and batch["labels"].shape == (2, t["labels"].shape[0])
-    loss, _ = total_and_parts(HybridGrasp(config).loss_terms(images, batch))
+    loss = combine(HybridGrasp(config).loss_terms(images, batch))
     assert torch.isfinite(loss)
 
 

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from v2c_drake.data.gnet_dataset import Example
-from v2c_drake.detectors.loss_terms import total_and_parts
+from v2c_drake.detectors.loss_terms import combine, parts
 from v2c_drake.detectors import anchors as A
 from v2c_drake.detectors.multiobject import (MULTIOBJECT_PAPER, MultiObjectConfig, MultiObjectGrasp, anchors_for,
                                              decode, proposals, rgd_input, roi_align, roi_targets, targets,
@@ -116,12 +116,13 @@ def test_loss_falls_on_tiny_synthetic_images():
     optimizer = make_optimizer(model.parameters(), OptimizerConfig(lr=3e-3))
     losses = []
     for _ in range(20):
-        loss, parts = total_and_parts(model.loss_terms(images, batch, torch.Generator().manual_seed(0)))
+        terms = model.loss_terms(images, batch, torch.Generator().manual_seed(0))
+        loss, loss_parts = combine(terms), parts(terms)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(parts["total"])
-    assert set(parts) == {"total", "rpn_grasp", "rpn_box", "angle", "box"}
+        losses.append(loss_parts["total"])
+    assert set(loss_parts) == {"total", "rpn_grasp", "rpn_box", "angle", "box"}
     assert losses[-1] < 0.6 * losses[0], losses
 
 
@@ -139,7 +140,7 @@ def test_dataset_images_batch_through_a_dataloader():
     assert (t["rpn_labels"] == 1).any()
     images, batch = next(iter(torch.utils.data.DataLoader(pairs, batch_size=2)))
     assert images.shape == (2, 3, 180, 240) and batch["rects"].shape == (2, 4, 5)
-    loss, _ = total_and_parts(MultiObjectGrasp(config).loss_terms(images, batch))
+    loss = combine(MultiObjectGrasp(config).loss_terms(images, batch))
     assert torch.isfinite(loss)
     with pytest.raises(ValueError, match="max_grasps"):
         training_pair(fake_example(rgb, depth, truth * 3), config)

@@ -88,7 +88,7 @@ def test_two_processes_train_gnet_as_one(tmp_path_factory, tmp_path):
         classifier=ClassifierConfig(input_size=32, widths=(8, 16, 16, 32, 32), hidden=(32, 32), dropout=0.0),
         resolution=(48, 64))
     # three training images: a step of 2 + 1 images, at most 5 of their crops drawn across both
-    config = gnet_train.TrainConfig(batch_size=3, optimizer=SGD, schedule=ScheduleConfig("cosine"), max_crops=5,
+    config = gnet_train.GNetTrainConfig(batch_size=3, optimizer=SGD, schedule=ScheduleConfig("cosine"), max_crops=5,
                                     val_images=2, classifier=gnet_train.ClassifierStageConfig(
                                         optimizer=SGD, batch_size=5))
     recipe = gnet_train.GNetRecipe(model=tiny, train=config,

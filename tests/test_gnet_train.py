@@ -1,7 +1,8 @@
 """Training (v2c_drake.gnet.train) and evaluation (v2c_drake.apps.gnet_eval) of GNet on a
 tiny synthetic set: the loss falls, a run resumes from its checkpoint (bit-exactly after a kill),
 DataLoader workers read the same batches, the paper's SegNet trains, recipes run their stages
-and `v2c train gnet --config` reads them, eval writes its keys."""
+and `v2c train gnet --config` reads them (the shipped one runs on a tiny set), eval writes its
+keys."""
 
 import dataclasses
 import json
@@ -17,9 +18,11 @@ from v2c_drake.gnet import train as gnet_train
 from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
-from v2c_drake.gnet.train import GNetRecipe, Run, Stage, TrainConfig, kept_crops, override, stage_weights, train
+from v2c_drake.gnet.train import GNetRecipe, GNetTrainConfig, Run, Stage, kept_crops, override, stage_weights, train
 from v2c_drake.synth.gnet_scenes import generate_dataset
-from v2c_drake.training import Process, ScheduleConfig, checkpoint_path, make_optimizer, recipe_dict, recipe_sha256
+from v2c_drake.paths import CONFIGS_DIR
+from v2c_drake.training import (Process, ScheduleConfig, checkpoint_path, load_recipe, make_optimizer, recipe_dict,
+                                recipe_sha256)
 
 torch.set_num_threads(1)
 
@@ -34,7 +37,8 @@ QUIET = dict(progress=False, log=lambda _: None)
 
 def recipe(*runs: Run, init=None, **train) -> GNetRecipe:
     """A one-stage recipe of the tiny networks, a step every two images."""
-    config = TrainConfig(**{"batch_size": 2, "schedule": ScheduleConfig("cosine", warmup=1), "val_images": 2, **train})
+    config = GNetTrainConfig(**{"batch_size": 2, "schedule": ScheduleConfig("cosine", warmup=1), "val_images": 2,
+                                **train})
     return GNetRecipe(model=TINY, train=config, init=init, stages=(Stage("train", runs),))
 
 
@@ -253,8 +257,6 @@ def _write_tiny_recipe(path, **changes) -> None:
     keys)."""
     import yaml
 
-    from v2c_drake.paths import CONFIGS_DIR
-
     text = yaml.safe_load((CONFIGS_DIR / "gnet_rgbd.yaml").read_text())
     text["model"] = recipe_dict(recipe(Run(1)))["model"]
     text["train"].update(batch_size=2, val_images=2)
@@ -280,6 +282,21 @@ def test_train_gnet_reads_the_recipe_and_flags_override_it(data, tmp_path, capsy
     assert saved["recipe"]["train"]["optimizer"] == {"name": "sgd", "lr": 0.05, "weight_decay": 5e-4, "momentum": 0.9}
     assert saved["recipe_sha256"] == recipe_sha256(saved["recipe"])
     assert GNet.load(out).config == TINY
+
+
+def test_train_gnet_runs_the_shipped_recipe_on_a_set_smaller_than_its_stages(data, tmp_path, capsys):
+    # the stages' `images: 2000` take the first 2000 images of the set: all of a smaller one
+    out = tmp_path / "w.pt"
+    assert main(["train", "gnet", "--config", "configs/gnet_rgbd.yaml", "--data", str(data), "--out", str(out),
+                 "--epochs", "1"]) == 0
+    assert "stage 3/3 (fine_tune)" in capsys.readouterr().out
+    shipped = override(load_recipe(CONFIGS_DIR / "gnet_rgbd.yaml", GNetRecipe), epochs=1)
+    saved = torch.load(out, weights_only=True)
+    assert saved["recipe"] == recipe_dict(shipped) and saved["recipe_sha256"] == recipe_sha256(recipe_dict(shipped))
+    for stage, weights in (("raw_depth", stage_weights(out, "raw_depth")),
+                           ("height_map", stage_weights(out, "height_map")), ("fine_tune", out)):
+        assert torch.load(checkpoint_path(weights), weights_only=True)["settings"]["stage"] == stage
+        assert GNet.load(weights).config == shipped.model
 
 
 @pytest.mark.parametrize("change, message", [

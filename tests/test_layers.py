@@ -1,8 +1,9 @@
 """The three layers (docs/design.md): apps -> systems -> algorithms, imports pointing down.
 
-import-linter's contracts (pyproject.toml, [tool.importlinter]) check the layers and which
-algorithm packages stay independent; the algorithms also never import Drake's system framework
-(no ports below `systems/`), which import-linter cannot see inside the external pydrake package.
+import-linter's contracts (pyproject.toml, [tool.importlinter]) check the layers, which name
+every module of v2c_drake, and which algorithm packages stay independent; the algorithms also
+never import Drake's system framework (no ports below `systems/`), which import-linter cannot
+see inside the external pydrake package.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import pathlib
 import shutil
 import subprocess
 import sys
+import tomllib
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 ALGORITHMS = REPO / "v2c_drake"
@@ -22,6 +24,15 @@ def test_import_contracts_are_kept():
     result = subprocess.run([lint], cwd=REPO, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "0 broken" in result.stdout
+
+
+def test_every_module_is_in_a_layer():
+    contracts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    (layers,) = [c["layers"] for c in contracts if c["type"] == "layers"]
+    listed = {name.strip() for layer in layers for name in layer.replace("|", ":").split(":")}
+    modules = {f"v2c_drake.{p.stem}" for p in ALGORITHMS.glob("*.py") if p.name != "__init__.py"}
+    packages = {f"v2c_drake.{p.parent.name}" for p in ALGORITHMS.glob("*/__init__.py")}
+    assert modules | packages <= listed, sorted(modules | packages - listed)
 
 
 def _imported_modules(path: pathlib.Path) -> set[str]:

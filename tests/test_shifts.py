@@ -15,8 +15,7 @@ from pydrake.math import RollPitchYaw
 from v2c_drake import shifts as S
 from v2c_drake.apps import cli, shift_eval
 from v2c_drake.errors import InputError
-from v2c_drake.paths import DEFAULT_SCENARIO
-from v2c_drake.scenario import load_scenario, load_scenario_text, resolve_placements, shifted_scenario
+from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone
 
@@ -154,19 +153,19 @@ def test_demo_renderer_shifts_change_the_pixels_not_the_masks():
     assert not np.array_equal(base.frames, shifted.frames)
 
 
-def test_scenario_shifts_move_the_robot_camera_light_it_and_add_clutter():
-    base = load_scenario(DEFAULT_SCENARIO)
+def test_scenario_shifts_move_the_robot_camera_light_it_and_add_clutter(make_scenario, scenario_yaml):
+    base = make_scenario()
     X = lambda s: s.cameras["robot_camera"].X_PB.GetDeterministicValue().GetAsMatrix4()
     moved = shifted_scenario(base, ("camera",))
     assert moved.objects == base.objects and not np.allclose(X(moved), X(base))
-    assert np.allclose(X(base), X(load_scenario(DEFAULT_SCENARIO)))  # the base is left alone
+    assert np.allclose(X(base), X(make_scenario()))  # the base is left alone
     lit = shifted_scenario(base, ("lighting",))
     assert np.array_equal(X(lit), X(base)) and len(lit.cameras["robot_camera"].renderer_class.lights) == 2
     cluttered = shifted_scenario(base, ("clutter",))
     placements = resolve_placements(cluttered)
     assert placements[:len(base.objects)] == resolve_placements(base)
     assert S.ClutterShift().objects[0] <= len(placements) <= S.ClutterShift().objects[1]
-    text = DEFAULT_SCENARIO.read_text()
+    text = scenario_yaml()
     assert load_scenario_text(text + "shifts: [hand, camera]\n").shifts == ["camera", "hand"]
     for bad, message in (("[weather]", "shifts[0]: unknown shift 'weather'; allowed: camera"),
                          ("[camera, table]", "shifts[1]: 'table' does not change the imitation trials")):

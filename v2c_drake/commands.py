@@ -106,11 +106,6 @@ def parse(sentence: str) -> Command:
     return Command(hand, verb, obj, relation, target)
 
 
-def format(command: Command) -> str:  # noqa: A001 - the grammar's own name for it
-    """The sentence of ``command`` (the same as ``str(command)``)."""
-    return str(command)
-
-
 def _check(hand, verb, obj, relation, target, trailing: tuple[str, ...]) -> None:
     """Raise CommandError for the first slot that breaks the grammar."""
     if hand is None:

@@ -14,7 +14,6 @@ import pathlib
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 MODELS_DIR = REPO_ROOT / "models"
 MODELS_PACKAGE_XML = MODELS_DIR / "package.xml"
-MESHES_DIR = MODELS_DIR / "meshes"
 WEIGHTS_DIR = MODELS_DIR / "weights"
 SCENARIOS_DIR = REPO_ROOT / "scenarios"
 CONFIGS_DIR = REPO_ROOT / "configs"
@@ -33,6 +32,12 @@ SHIPPED_WEIGHTS = {
 def gnet_weights(input: str) -> pathlib.Path:
     """The shipped GNet weights for ``input`` ("rgbd" or "rgb")."""
     return SHIPPED_WEIGHTS[f"gnet_{input}"]
+
+
+def repo_relative(path: pathlib.Path) -> str:
+    """``path`` (a file of the repository) from the repository root, as a recipe names a shipped
+    file: the same text on every machine, and ``resolve`` finds it from anywhere."""
+    return path.relative_to(REPO_ROOT).as_posix()
 
 
 def resolve(path: str | os.PathLike) -> pathlib.Path:

@@ -53,7 +53,7 @@ from v2c_drake.commands import HANDS, PAD_ID, encode, parse
 from v2c_drake.data.demo_clips import clip_record, instance_masks, load_split
 from v2c_drake.data.iit_v2c import Clip
 from v2c_drake.errors import InputError
-from v2c_drake.paths import SHIPPED_WEIGHTS, resolve
+from v2c_drake.paths import SHIPPED_WEIGHTS, repo_relative, resolve
 from v2c_drake.progress import progress_bar
 from v2c_drake.training import (OptimizerConfig, Schedule, ScheduleConfig, checkpoint_path, recipe_dict,
                                 save_checkpoint, save_weights, start_process, start_run)
@@ -78,7 +78,7 @@ class EncoderRecipe:
     data: str = DEMOS  # the set it assumes
     model: EncoderConfig = dataclasses.field(default_factory=lambda: dataclasses.replace(ENCODER_CONFIG))
     masker: str = "gnet"  # the VDM views' object masks (MASKERS)
-    masker_weights: str = "models/weights/gnet_rgb.pt"  # GNet-RGB's, for the "gnet" masker
+    masker_weights: str = repo_relative(SHIPPED_WEIGHTS["gnet_rgb"])  # GNet-RGB's, for the "gnet" masker
     frames_per_clip: int = 3  # frames per training clip (and each VDM view 4 times)
     epochs: int = 8
     batch_size: int = 32  # images per step
@@ -103,10 +103,11 @@ class CaptionRecipe:
     # model.backbone: the frame features' network ("ours", "vgg16", "inception_v3"; the model's
     # feature widths are the backbone's: ``model.with_backbone``)
     model: CaptionConfig = dataclasses.field(default_factory=lambda: model_config("cnet"))
-    encoder: str = "models/weights/frame_encoder.pt"  # backbone "ours": its weights (made first if missing)
+    # backbone "ours": its weights (made first if missing)
+    encoder: str = repo_relative(SHIPPED_WEIGHTS["frame_encoder"])
     backbone_weights: str | None = None  # an ImageNet backbone's torchvision state dict; None: random init
     masker: str = "gnet"  # the VDM views' object masks (MASKERS)
-    masker_weights: str = "models/weights/gnet_rgb.pt"  # GNet-RGB's, for the "gnet" masker
+    masker_weights: str = repo_relative(SHIPPED_WEIGHTS["gnet_rgb"])  # GNet-RGB's, for the "gnet" masker
     epochs: int = 20
     batch_size: int = 32  # clips per step
     optimizer: OptimizerConfig = OptimizerConfig("adam", lr=2e-3, weight_decay=0.01)

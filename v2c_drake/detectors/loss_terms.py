@@ -41,7 +41,3 @@ def parts(terms: dict[str, LossTerm], sums: torch.Tensor | None = None,
     means = {name: float(s) / max(float(n), 1.0) for name, s, n in zip(terms, sums.tolist(), counts.tolist())}
     return {"total": sum(t.weight * means[name] for name, t in terms.items()), **means}
 
-
-def total_and_parts(terms: dict[str, LossTerm]) -> tuple[torch.Tensor, dict[str, float]]:
-    """One process's loss of ``terms`` and its ``parts``."""
-    return combine(terms), parts(terms)

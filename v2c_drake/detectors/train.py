@@ -1,8 +1,8 @@
 """Training the four detectors on a `v2c data gnet` set by a recipe (`v2c train detector`).
 
 Each detector has its recipe dataclass (``GRConvNetRecipe``, ``MultiModalRecipe``,
-``HybridRecipe``, ``MultiObjectRecipe``: the network's config and a ``TrainConfig``) and its
-recipe file, ``configs/<detector>.yaml``, read by ``training.load_recipe``. The networks are
+``HybridRecipe``, ``MultiObjectRecipe``: the network's config and a ``DetectorTrainConfig``) and
+its recipe file, ``configs/<detector>.yaml``, read by ``training.load_recipe``. The networks are
 trained from scratch, from random weights: the papers start from ImageNet-trained weights
 (ResNet-50, ZF-net), which cannot be had here (no downloads, no torchvision). So every recipe
 trains by AdamW with a warm-up and a cosine (``training.Schedule``), our choice for random
@@ -67,7 +67,7 @@ STAGE = "train"  # the checkpoint's stage (one stage)
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class DetectorTrainConfig:
     """How a detector trains; the defaults are GR-ConvNet's recipe's."""
 
     epochs: int = 6
@@ -96,7 +96,7 @@ class GRConvNetRecipe:
 
     data: str = DATA
     model: GRConvNetConfig = GRConvNetConfig()
-    train: TrainConfig = TrainConfig()
+    train: DetectorTrainConfig = DetectorTrainConfig()
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class MultiModalRecipe:
 
     data: str = DATA
     model: MultiModalConfig = MultiModalConfig()
-    train: TrainConfig = TrainConfig(epochs=12, batch_size=32)
+    train: DetectorTrainConfig = DetectorTrainConfig(epochs=12, batch_size=32)
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ class HybridRecipe:
 
     data: str = DATA
     model: HybridConfig = HybridConfig()
-    train: TrainConfig = TrainConfig(epochs=20)
+    train: DetectorTrainConfig = DetectorTrainConfig(epochs=20)
 
 
 @dataclass(frozen=True)
@@ -123,7 +123,7 @@ class MultiObjectRecipe:
 
     data: str = DATA
     model: MultiObjectConfig = MultiObjectConfig()
-    train: TrainConfig = TrainConfig(epochs=4, batch_size=4, clip=10.0)
+    train: DetectorTrainConfig = DetectorTrainConfig(epochs=4, batch_size=4, clip=10.0)
 
 
 RECIPES: dict[str, type] = {"grconvnet": GRConvNetRecipe, "multimodal": MultiModalRecipe, "hybrid": HybridRecipe,

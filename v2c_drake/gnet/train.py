@@ -88,7 +88,7 @@ class ClassifierStageConfig:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class GNetTrainConfig:
     """How a stage trains (its epoch counts are its ``Run``s)."""
 
     batch_size: int = 10  # images per step (the paper's 10)
@@ -136,7 +136,7 @@ class GNetRecipe:
     data: str = "v2c data gnet --out data/gnet --images 5160 --seed 0"  # the set it assumes
     model: GNetConfig = GNetConfig(input="rgbd", segnet=SegNetConfig(in_channels=4, num_classes=NUM_CLASSES + 1),
                                    split_by_category=True)
-    train: TrainConfig = TrainConfig()
+    train: GNetTrainConfig = GNetTrainConfig()
     init: str | None = None  # GNet weights the first stage starts from (None: random weights)
     stages: tuple[Stage, ...] = (
         Stage("raw_depth", (Run(5), Run(15)), images=2000),
@@ -419,7 +419,7 @@ def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe,
 
 
 def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.amp.GradScaler,
-                 generator: torch.Generator, train_set: GNetDataset, val_set: GNetDataset, config: TrainConfig,
+                 generator: torch.Generator, train_set: GNetDataset, val_set: GNetDataset, config: GNetTrainConfig,
                  epochs: int, done: int, history: list[dict], save: Callable, proc: Process = Process(),
                  loader_workers: int = 0, progress: bool = True, log=print) -> list[dict]:
     """Joint epochs ``done`` .. ``epochs`` - 1 of L = L_seg + L_cls, each checkpointed with
