@@ -29,8 +29,8 @@ model:
   max_detections: 50
 
 train:
-  # About 0.15 s an image a step on 2 shared CPU cores: ~9 min an epoch of the 5,160-image set,
-  # so 20 epochs ~3 h.
+  # On the reference machine's 2 CPU cores (shared with other jobs) the 20 epochs took 20 min,
+  # the first longest (it reads the images).
   epochs: 20
   batch_size: 8
   optimizer: {name: adam, lr: 1.0e-3, weight_decay: 1.0e-4}

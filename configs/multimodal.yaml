@@ -22,9 +22,8 @@ model:
   min_side_px: 48.0
 
 train:
-  # About 35 ms a crop a step on 2 shared CPU cores (and ~50 ms to read each crop the first
-  # time): ~21,000 crops an epoch of the 5,160-image set, ~12 min (the first ~30), so 12
-  # epochs ~2.7 h.
+  # On the reference machine's 2 CPU cores (shared with other jobs) the 12 epochs of the
+  # 5,160-image set's ~21,000 training crops took 29 min, the first longest (it reads the images).
   epochs: 12
   batch_size: 32                # crops a step
   optimizer: {name: adam, lr: 1.0e-3, weight_decay: 1.0e-4}

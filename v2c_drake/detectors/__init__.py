@@ -41,8 +41,8 @@ def check_name(name: str, field: str = "--detector") -> str:
 
 def default_weights(name: str) -> pathlib.Path:
     """Where `v2c` looks for detector ``name``'s weights when none are given:
-    ``models/weights/<name>.pt`` (no such file is shipped yet: train one with `v2c train
-    detector --detector <name> --out models/weights/<name>.pt`)."""
+    ``models/weights/<name>.pt``, the shipped weights (made by ``configs/<name>.yaml``: `v2c train
+    detector --detector <name> --data data/gnet --out models/weights/<name>.pt`)."""
     return WEIGHTS_DIR / f"{check_name(name)}.pt"
 
 
