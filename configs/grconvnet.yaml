@@ -18,8 +18,9 @@ model:
   max_opening_px: 150.0
 
 train:
-  # About 0.5 s an image a step on 2 shared CPU cores: an epoch of the 5,160-image set's
-  # ~3,600 training images is ~30 min, so 6 epochs ~3 h (the paper: 50 epochs of Cornell).
+  # On the reference machine's 2 CPU cores an epoch of the 5,160-image set's 3,081 training
+  # images takes 8-9 min alone, the first 12 min (it reads the images); the paper: 50 epochs of
+  # Cornell.
   epochs: 6
   batch_size: 8                                                     # the paper's
   optimizer: {name: adam, lr: 1.0e-3, weight_decay: 1.0e-4}         # Adam at 1e-3, as the paper
