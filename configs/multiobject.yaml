@@ -40,8 +40,8 @@ model:
   max_grasps: 32
 
 train:
-  # About 1 s an image a step on 2 shared CPU cores: ~1 h an epoch of the 5,160-image set, so
-  # 4 epochs ~4 h (the slowest of the four: two stages, RoI align per proposal).
+  # On the reference machine's 2 CPU cores an epoch of the 5,160-image set's 3,081 training
+  # images takes 6-7 min alone (two stages, RoI align per proposal): the 4 epochs 26 min.
   epochs: 4
   batch_size: 4
   optimizer: {name: adam, lr: 1.0e-3, weight_decay: 1.0e-4}

@@ -1,4 +1,4 @@
-"""The shipped weights of the competing detectors (models/weights/<detector>.pt): each was
+"""The shipped weights of the four competing detectors (models/weights/<detector>.pt): each was
 made by its recipe file; as a `!DetectorGrasps {detector}` block on the station's robot camera
 (oracle localisation by the label image) it grasps each of the four blocks where the oracle
 does (the centre, the fingers' direction, an opening that clears the block); and named by that
@@ -16,7 +16,7 @@ from systems.oracle_grasps import OracleGraspSystem
 from systems.station import make_station, object_labels, ur5_default_state
 from v2c_drake.apps import cli
 from v2c_drake.blocks import make_detector_block
-from v2c_drake.detectors import default_weights
+from v2c_drake.detectors import DETECTORS, default_weights
 from v2c_drake.detectors.train import RECIPES
 from v2c_drake.gnet.grasp import angle_difference
 from v2c_drake.paths import CONFIGS_DIR
@@ -24,10 +24,6 @@ from v2c_drake.scenario import resolve_placements
 from v2c_drake.training import load_recipe, recipe_dict, recipe_sha256
 
 torch.set_num_threads(2)
-
-# The detectors whose weights are shipped: Multi-Object Grasp's recipe (configs/multiobject.yaml)
-# has not been run to its end, so models/weights/multiobject.pt is not there.
-SHIPPED = ("grconvnet", "multimodal", "hybrid")
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +36,7 @@ def station_view(four_blocks):
     oracle = builder.AddNamedSystem("oracle", OracleGraspSystem(categories))
     builder.Connect(station.GetOutputPort("robot_camera.label_image"), oracle.GetInputPort("label_image"))
     detectors = {}
-    for name in SHIPPED:
+    for name in DETECTORS:
         detectors[name] = builder.AddNamedSystem(name, LocalisedGraspSystem(make_detector_block(name), categories))
         for image in ("color_image", "depth_image", "label_image"):
             builder.Connect(station.GetOutputPort(f"robot_camera.{image}"), detectors[name].GetInputPort(image))
@@ -52,14 +48,14 @@ def station_view(four_blocks):
     return detectors, oracle, context
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", DETECTORS)
 def test_the_shipped_weights_were_made_by_the_recipe_file(name):
     saved = torch.load(default_weights(name), map_location="cpu", weights_only=True)
     recipe = recipe_dict(load_recipe(CONFIGS_DIR / f"{name}.yaml", RECIPES[name]))
     assert saved["recipe"] == recipe and saved["recipe_sha256"] == recipe_sha256(recipe)
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", DETECTORS)
 def test_grasps_every_block_where_the_oracle_does(station_view, name):
     detectors, oracle, context = station_view
     system = detectors[name]
@@ -76,7 +72,7 @@ def test_grasps_every_block_where_the_oracle_does(station_view, name):
         assert g.opening_px >= 0.9 * t.opening_px, (name, t.label, g, t)
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", DETECTORS)
 def test_v2c_run_stacks_the_red_block_with_the_detector_a_scenario_names(name, scenario_yaml, tmp_path):
     scenario = tmp_path / f"stack_blocks_{name}.yaml"
     scenario.write_text(scenario_yaml(grasp_detector=f"!DetectorGrasps {{detector: {name}}}"))

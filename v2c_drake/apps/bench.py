@@ -2,8 +2,7 @@
 
 Metrics are measured on this machine as configured (2 CPU cores in the reference setup) and are
 reported, never asserted by tests. The competing detectors' ``<name>_ms`` are measured on random
-weights, the same way for all four (Multi-Object Grasp's trained weights are not shipped; the
-speed is the architecture's, see ``_detector_ms``).
+weights, the same way for all four (the speed is the architecture's, see ``_detector_ms``).
 """
 
 from __future__ import annotations
@@ -64,10 +63,9 @@ def _detector_ms(name: str) -> collections.abc.Callable[[], float]:
     crop per object, four here), median of ``repeats`` after a warm-up.
 
     Measured on RANDOM weights (seeded) of the network its recipe (``configs/<name>.yaml``)
-    trains, not on trained ones (one way for all four: Multi-Object Grasp's are not shipped); the
-    time is the architecture's, which the weights' values do not change, except that the anchor
-    detectors' decoding (threshold, NMS) sees as many candidates as pass the threshold (a trained
-    network's may be fewer)."""
+    trains, not on the shipped ones: the time is the architecture's, which the weights' values
+    do not change, except that the anchor detectors' decoding (threshold, NMS) sees as many
+    candidates as pass the threshold (a trained network's may be fewer)."""
     def run(repeats: int = 15) -> float:
         import time
 
