@@ -11,16 +11,14 @@ import pytest
 import torch
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.localised_grasps import LocalisedGraspSystem
-from systems.oracle_grasps import OracleGraspSystem
-from systems.station import make_station, object_labels, ur5_default_state
+from systems.station import make_station, ur5_default_state
 from v2c_drake.apps import cli
-from v2c_drake.blocks import make_detector_block
+from v2c_drake.apps.diagrams import add_grasp_detector
 from v2c_drake.detectors import DETECTORS, default_weights
 from v2c_drake.detectors.train import RECIPES
 from v2c_drake.gnet.grasp import angle_difference
 from v2c_drake.paths import CONFIGS_DIR
-from v2c_drake.scenario import resolve_placements
+from v2c_drake.scenario import DetectorGrasps, OracleGrasps
 from v2c_drake.training import load_recipe, recipe_dict, recipe_sha256
 
 torch.set_num_threads(2)
@@ -28,18 +26,12 @@ torch.set_num_threads(2)
 
 @pytest.fixture(scope="module")
 def station_view(four_blocks):
-    """A diagram of the station (arm at home) feeding one LocalisedGraspSystem per shipped
-    detector and the oracle; its context."""
+    """A diagram of the station (arm at home) feeding the oracle and each shipped detector, as
+    `v2c run` wires them (``add_grasp_detector``); its context."""
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", make_station(four_blocks))
-    categories = object_labels(station.GetSubsystemByName("plant"), resolve_placements(four_blocks))
-    oracle = builder.AddNamedSystem("oracle", OracleGraspSystem(categories))
-    builder.Connect(station.GetOutputPort("robot_camera.label_image"), oracle.GetInputPort("label_image"))
-    detectors = {}
-    for name in DETECTORS:
-        detectors[name] = builder.AddNamedSystem(name, LocalisedGraspSystem(make_detector_block(name), categories))
-        for image in ("color_image", "depth_image", "label_image"):
-            builder.Connect(station.GetOutputPort(f"robot_camera.{image}"), detectors[name].GetInputPort(image))
+    oracle = add_grasp_detector(builder, station, four_blocks, OracleGrasps())
+    detectors = {name: add_grasp_detector(builder, station, four_blocks, DetectorGrasps(name)) for name in DETECTORS}
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     station_context = station.GetMyMutableContextFromRoot(context)
