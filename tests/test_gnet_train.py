@@ -82,10 +82,11 @@ def test_resume_continues_from_the_checkpoint(runs):
     assert GNet.load(out / "part.pt").config == TINY
 
 
-def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch):
+@pytest.mark.parametrize("colour_augment", [False, True])
+def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, colour_augment):
     """Killed after the first joint epoch and again after the first classifier epoch, a run of
     2 + 2 epochs ends with the weights of one never interrupted, bit for bit."""
-    dropout = dataclasses.replace(recipe(Run(2, 2)), model=dataclasses.replace(
+    dropout = dataclasses.replace(recipe(Run(2, 2), colour_augment=colour_augment), model=dataclasses.replace(
         TINY, classifier=dataclasses.replace(TINY.classifier, dropout=0.3)))  # the global RNG matters
     history = train(data, tmp_path / "whole.pt", dropout, **QUIET)
     saves = []
@@ -107,6 +108,24 @@ def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch):
     assert same_weights(GNet.load(tmp_path / "whole.pt"), GNet.load(tmp_path / "killed.pt"))
     drop_time = lambda h: [{k: v for k, v in r.items() if k != "seconds"} for r in h]
     assert drop_time(resumed) == drop_time(history)
+
+
+def test_relight_scales_the_colour_channels_and_keeps_the_height_map():
+    images = torch.full((2, 4, 3, 5), 0.5)
+    gains = torch.tensor([[0.8, 1.0, 1.2], [2.5, 0.5, 1.0]])
+    out = gnet_train.relight(images, gains)
+    assert torch.allclose(out[0, :3, 0, 0], torch.tensor([0.4, 0.5, 0.6]))
+    assert torch.allclose(out[1, :3, 0, 0], torch.tensor([1.0, 0.25, 0.5]))  # clipped to 1
+    assert torch.equal(out[:, 3], images[:, 3]) and torch.equal(images, torch.full((2, 4, 3, 5), 0.5))
+
+
+def test_colour_augment_changes_the_training_and_is_reproducible(data, tmp_path, runs):
+    _, full, *_ = runs
+    augmented = recipe(Run(4, 1), colour_augment=True)
+    first = train(data, tmp_path / "a.pt", augmented, **QUIET)
+    train(data, tmp_path / "b.pt", augmented, **QUIET)
+    assert same_weights(GNet.load(tmp_path / "a.pt"), GNet.load(tmp_path / "b.pt"))
+    assert first[3]["loss_total"] != full[3]["loss_total"]  # the same run without it: other images
 
 
 def test_loader_workers_read_the_same_batches(data, tmp_path):

@@ -10,11 +10,13 @@ import math
 
 import numpy as np
 import pytest
+import torch
 from pydrake.math import RollPitchYaw
 
 from v2c_drake import shifts as S
 from v2c_drake.apps import cli, shift_eval
 from v2c_drake.errors import InputError
+from v2c_drake.gnet.train import colour_gains
 from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone
@@ -49,6 +51,16 @@ def test_training_never_draws_a_held_out_value():
         assert not ((factors * middle >= low) & (factors * middle <= high)).any()
     lighting = S.LightingShift()
     assert max(min(c) for c in lighting.colours) < min(T.gnet_light_colour_min, 1 - T.demo_light_tint)
+    # GNet's relighting (gnet.train.colour_gains): the headlight times its brightness stays
+    # inside the held-out gap; a colour balance keeps every channel far above the coloured lights'
+    headlight = T.gnet_headlight_intensity
+    middle = sum(headlight) / 2
+    assert headlight[0] * T.gnet_brightness[0] > lighting.dim[1] * middle
+    assert headlight[1] * T.gnet_brightness[1] < lighting.bright[0] * middle
+    balance = T.gnet_colour_balance
+    assert T.gnet_light_colour_min * (1 - balance) / (1 + balance) > max(min(c) for c in lighting.colours)
+    gains = colour_gains(DRAWS, torch.Generator().manual_seed(0))
+    assert gains.min() >= T.gnet_brightness[0] * (1 - balance) and gains.max() <= T.gnet_brightness[1] * (1 + balance)
     n = rng.normal(0, T.gnet_world_light_slope_sigma, (DRAWS, 2))
     gnet_elevation = np.degrees(np.arctan2(1.0, np.hypot(n[:, 0], n[:, 1])))
     demo_elevation = math.degrees(math.atan2(1.0, math.hypot(T.demo_light_slope, T.demo_light_slope)))

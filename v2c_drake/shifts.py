@@ -3,8 +3,9 @@
 Two things live here, as data, side by side:
 
 - ``TRAINING`` (``TrainingRanges``): every range the data generators (``synth.gnet_scenes``,
-  ``synth.demos``, ``synth.hand``) draw their randomisation from. The generators read these
-  numbers, and nothing else, so the training distribution is written in this one place.
+  ``synth.demos``, ``synth.hand``) and GNet's training augmentation (``gnet.train``) draw their
+  randomisation from. They read these numbers, and nothing else, so the training distribution
+  is written in this one place.
 - ``SHIFTS``: the named held-out shifts (``camera``, ``demo_camera``, ``lighting``, ``table``,
   ``scale``, ``clutter``, ``noise``, ``speed``, ``hand``), each with its held-out values, the
   training range it lies strictly outside of, and the figures it applies to (``FIGURES``).
@@ -60,6 +61,12 @@ class TrainingRanges:
     gnet_world_light_slope_sigma: float = 0.5
     gnet_light_colour_min: float = 0.8
     gnet_shadow_probability: float = 0.3
+    # GNet's training relights each image (``GNetTrainConfig.colour_augment``): its colour
+    # channels times a brightness b ~ U(gnet_brightness) and each channel also times
+    # 1 + U(-gnet_colour_balance, gnet_colour_balance); with the headlight's range, b spans
+    # headlight intensities 0.62-1.48, still inside the held-out lighting's gap (0.6, 1.5)
+    gnet_brightness: tuple[float, float] = (0.77, 1.23)
+    gnet_colour_balance: float = 0.1
     # demonstration lights: 1-2 directional world lights of direction (u, v, -1) normalised with
     # |u|, |v| <= demo_light_slope, each channel of the colour 1 - U(0, demo_light_tint)
     demo_light_intensity: tuple[float, float] = (0.8, 1.3)

@@ -27,6 +27,12 @@ classifier sees predicted masks, rounder and coarser than the renderer's: on gro
 the jointly trained classifier is 98.7% right, on predicted ones 70% (a red block's blob reads
 as a red cup, a lemon's as a yellow block).
 
+With ``colour_augment`` every training image is relit as it is used (``relight``): its
+colour channels, and those of its crops, times a brightness and a colour balance drawn from
+``shifts.TRAINING`` (``gnet_brightness``, ``gnet_colour_balance``), in the joint epochs and in
+the classifier stage alike. This widens the lighting GNet learns from beyond the rendered
+lights' ranges while staying clear of the held-out ``lighting`` shift's values.
+
 A recipe's ``stages`` run in order, each starting from the weights of the one before (the first
 from ``init``, or random weights); a stage before the last writes its weights beside ``out`` as
 ``<out stem>.<stage name>.pt``. A stage's ``runs`` each go on from the last one's checkpoint with
@@ -66,6 +72,7 @@ from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
 from v2c_drake.paths import resolve
 from v2c_drake.progress import progress_bar
+from v2c_drake.shifts import TRAINING
 from v2c_drake.training import (OptimizerConfig, Process, Schedule, ScheduleConfig, checkpoint_path,
                                 cpu_interface, load_checkpoint, make_optimizer, recipe_dict, restore,
                                 save_checkpoint, seed_everything, start_process)
@@ -97,6 +104,7 @@ class GNetTrainConfig:
     max_crops: int = 24  # classifier crops per step, a random subset of the batch's objects
     val_images: int = 24  # val-split images for the per-epoch foreground IoU
     seed: int = 0
+    colour_augment: bool = False  # relight each training image and its crops (``relight``)
     classifier: ClassifierStageConfig = ClassifierStageConfig()
 
     def __post_init__(self):
@@ -297,6 +305,24 @@ class JointLoss(torch.nn.Module):
         return seg, F.cross_entropy(self.model.classifier(crops), crop_labels, reduction="sum") / crop_count
 
 
+def colour_gains(count: int, generator: torch.Generator) -> torch.Tensor:
+    """(count, 3) factors for the colour channels of ``count`` images: a brightness b ~
+    U(``TRAINING.gnet_brightness``) times, per channel, 1 + U(-c, c), c =
+    ``TRAINING.gnet_colour_balance``."""
+    low, high = TRAINING.gnet_brightness
+    brightness = low + (high - low) * torch.rand(count, 1, generator=generator)
+    balance = 1 + TRAINING.gnet_colour_balance * (2 * torch.rand(count, 3, generator=generator) - 1)
+    return brightness * balance
+
+
+def relight(images: torch.Tensor, gains: torch.Tensor) -> torch.Tensor:
+    """``images`` (n, C, h, w) in [0, 1] with colour in channels 0-2 (any others, e.g. the
+    height map, are kept) -> a copy with the colour times ``gains`` (n, 3), clipped to [0, 1]."""
+    out = images.clone()
+    out[:, :3] = (out[:, :3] * gains[:, :, None, None]).clamp_(0, 1)
+    return out
+
+
 def kept_crops(counts: torch.Tensor, proc: Process, max_crops: int,
                generator: torch.Generator) -> tuple[torch.Tensor | None, int]:
     """Which of this process's crops a step's L_cls takes, and how many the global batch's takes:
@@ -411,7 +437,8 @@ def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe,
                              f"cannot grow to {run.epochs}; delete it to start over")
     if ckpt is not None or run.classifier_epochs:
         history = finetune_classifier(model, scaler, generator, data, stage.images, config.classifier,
-                                      run.classifier_epochs, ckpt, history, save, proc, progress, log)
+                                      run.classifier_epochs, ckpt, history, save, proc, progress, log,
+                                      config.colour_augment)
     if proc.main:
         model.save(out, recipe=recorded)
     proc.barrier()  # the next stage, or run, starts from these files in every process
@@ -429,7 +456,8 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
     Each epoch's order of the training images is drawn in this process from ``generator``, and
     a DataLoader with ``loader_workers`` workers reads ``proc``'s share of each batch of it (so
     the batches do not depend on the workers: they draw nothing at random); the crops a step
-    keeps are drawn here too (``kept_crops``). With several processes every batch needs an
+    keeps are drawn here too (``kept_crops``), and, with ``config.colour_augment``, each
+    image's colour gains (``colour_gains``). With several processes every batch needs an
     image for each (InputError otherwise)."""
     steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
     last = len(train_set) - (steps_per_epoch - 1) * config.batch_size
@@ -457,11 +485,15 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
             counts = torch.zeros(len(batches[s]), dtype=torch.long)
             counts[proc.rank::proc.world_size] = batch["crop_counts"]
             keep, crop_count = kept_crops(proc.total(counts), proc, config.max_crops, generator)
-            crops, labels = batch["crops"], batch["crop_labels"]
+            images, crops, labels = batch["images"], batch["crops"], batch["crop_labels"]
+            if config.colour_augment:  # drawn for the global batch, so every process draws alike
+                gains = proc.share(colour_gains(len(batches[s]), generator))  # (this process's images, 3)
+                images = relight(images, gains)
+                crops = relight(crops, gains.repeat_interleave(batch["crop_counts"], dim=0))
             if keep is not None:
                 crops, labels = crops[keep], labels[keep]
             with proc.autocast():
-                seg, cls = joint(to_device(batch["images"]), to_device(batch["seg_target"]), to_device(crops),
+                seg, cls = joint(to_device(images), to_device(batch["seg_target"]), to_device(crops),
                                  to_device(labels), len(batches[s]) * pixels, crop_count)
                 loss = seg + cls
             proc.step(loss, optimizer, scaler)
@@ -515,11 +547,12 @@ def cluster_crops(model: GNet, data: str | pathlib.Path, split: str = "train", m
 def finetune_classifier(model: GNet, scaler: torch.amp.GradScaler, generator: torch.Generator,
                         data: str | pathlib.Path, images: int | None, config: ClassifierStageConfig, epochs: int,
                         ckpt: dict | None, history: list[dict], save: Callable, proc: Process = Process(),
-                        progress: bool = True, log=print) -> list[dict]:
+                        progress: bool = True, log=print, colour_augment: bool = False) -> list[dict]:
     """The classifier stage (module docstring): ``epochs`` epochs over ``cluster_crops`` of the
     training split, the SegNet frozen, each checkpointed with ``save``; resumed from ``ckpt`` (a
     checkpoint of this stage) when given. Every process makes all the crops and takes its share
-    of each batch of them. Returns the history with one record per epoch (``classifier_epoch``,
+    of each batch of them; with ``colour_augment`` each crop of a batch is relit (``relight``).
+    Returns the history with one record per epoch (``classifier_epoch``,
     ``loss_cls``, ``crop_accuracy`` on the val split's cluster crops, ``seconds``) appended."""
     optimizer = make_optimizer(model.classifier.parameters(), config.optimizer)
     done = 0
@@ -553,6 +586,8 @@ def finetune_classifier(model: GNet, scaler: torch.amp.GradScaler, generator: to
             x = torch.rot90(x, turns, dims=(2, 3))
             if torch.rand(1, generator=generator) < 0.5:
                 x = x.flip(3)
+            if colour_augment:
+                x = relight(x, proc.share(colour_gains(len(idx), generator)))
             with proc.autocast():  # this process's part of the batch's mean cross entropy
                 loss = F.cross_entropy(classifier(x.to(proc.device)), labels[mine].to(proc.device),
                                        reduction="sum") / len(idx)
