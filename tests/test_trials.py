@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from v2c_drake.apps.grasp_trials import TrialConfig, run_grasp_trials, run_trial
+from v2c_drake.apps.grasp_trials import TrialConfig, run_grasp_trials, run_trial, summarise
 from v2c_drake.apps.merge import merge
 from v2c_drake.apps.task_trials import run_task_trials
 from v2c_drake.errors import InputError
@@ -40,6 +40,8 @@ def test_an_object_that_is_not_seen_is_no_plan():
     config = dataclasses.replace(TrialConfig(), object_x=(0.95, 0.96), object_y=(0.5, 0.51))
     result = run_trial("red_block", SEED, OracleGrasps(), config)  # outside the camera's view
     assert not result.success and result.reason == "ik_failed"
+    (failure,) = summarise([result])["failures"]  # the report says why there was no plan
+    assert failure["reason"] == "ik_failed" and "red_block" in failure["detail"]
 
 
 def test_the_runner_reports_per_category_and_shards_cover_the_trials(tmp_path):

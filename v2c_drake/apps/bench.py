@@ -1,8 +1,7 @@
 """The speed benchmark behind `v2c bench`: each metric is a function returning one number.
 
 Metrics are measured on this machine as configured (2 CPU cores in the reference setup) and are
-reported, never asserted by tests. The competing detectors' ``<name>_ms`` are measured on random
-weights, the same way for all four (the speed is the architecture's, see ``_detector_ms``).
+reported, never asserted by tests.
 """
 
 from __future__ import annotations
@@ -60,23 +59,17 @@ def _detector_ms(name: str) -> collections.abc.Callable[[], float]:
     """Metric ``<name>_ms``: milliseconds for competing detector ``name`` on one 360x480 frame of
     the default scenario's robot camera under the oracle-localisation protocol (network,
     decoding and the choice of each object's grasp from its true mask; Multi-Modal Grasp: one
-    crop per object, four here), median of ``repeats`` after a warm-up.
-
-    Measured on RANDOM weights (seeded) of the network its recipe (``configs/<name>.yaml``)
-    trains, not on the shipped ones: the time is the architecture's, which the weights' values
-    do not change, except that the anchor detectors' decoding (threshold, NMS) sees as many
-    candidates as pass the threshold (a trained network's may be fewer)."""
+    crop per object, four here) with the shipped weights (``models/weights/<name>.pt``), median
+    of ``repeats`` after a warm-up."""
     def run(repeats: int = 15) -> float:
         import time
 
         import numpy as np
 
         from systems.station import make_station, object_labels, ur5_default_state
+        from v2c_drake.detectors import load_detector
         from v2c_drake.detectors.localisation import instance_objects, localised_grasps
-        from v2c_drake.detectors.train import RECIPES, network
-        from v2c_drake.paths import CONFIGS_DIR
         from v2c_drake.scenario import resolve_placements
-        from v2c_drake.training import load_recipe
 
         scenario = load_scenario(DEFAULT_SCENARIO)
         station = make_station(scenario)
@@ -88,8 +81,7 @@ def _detector_ms(name: str) -> collections.abc.Callable[[], float]:
         labels = station.GetOutputPort("robot_camera.label_image").Eval(context).data[:, :, 0]
         categories = object_labels(station.GetSubsystemByName("plant"), resolve_placements(scenario))
         objects = instance_objects(labels, categories)
-        torch.manual_seed(0)
-        model = network(name, load_recipe(CONFIGS_DIR / f"{name}.yaml", RECIPES[name]).model).eval()
+        model = load_detector(name)
         localised_grasps(model, rgb, depth, objects)  # warm-up
         times = []
         for _ in range(repeats):

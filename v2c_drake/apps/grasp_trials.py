@@ -203,7 +203,8 @@ def grasp_detector_for(perception: str, input_kind: str, weights: str | None = N
 
 def summarise(results: list[TrialResult]) -> dict:
     """The JSON report: trials, successes, success_rate, per_category, failures_by_reason,
-    failures."""
+    failures (each: category, seed, reason, the object's lowest rise in m and the detail, e.g.
+    the planner's reason for no plan)."""
     per_category = {name: {"trials": 0, "successes": 0} for name in labels.GRASPABLE}
     for r in results:
         per_category[r.category]["trials"] += 1
@@ -216,8 +217,8 @@ def summarise(results: list[TrialResult]) -> dict:
         "per_category": {n: c for n, c in per_category.items() if c["trials"]},
         "failures_by_reason": dict(sorted(collections.Counter(
             r.reason for r in results if not r.success).items())),
-        "failures": [{"category": r.category, "seed": r.seed, "reason": r.reason}
-                     for r in results if not r.success],
+        "failures": [{"category": r.category, "seed": r.seed, "reason": r.reason, "rise_m": r.rise_m,
+                      "detail": r.message} for r in results if not r.success],
     }
 
 
