@@ -45,7 +45,7 @@ def _train(args: argparse.Namespace) -> None:
         return
     joint = [h for h in history if "epoch" in h][-1]
     stage = [h for h in history if "classifier_epoch" in h]
-    tail = f", test crop accuracy {stage[-1]['crop_accuracy']:.4f}" if stage else ""
+    tail = f", val crop accuracy {stage[-1]['crop_accuracy']:.4f}" if stage else ""
     print(f"Saved GNet-{recipe.model.input.upper()} to {out} after {joint['epoch']} epochs"
           f"{f' + {len(stage)} classifier epochs' if stage else ''}: loss {joint['loss_total']:.4f}, "
           f"val foreground IoU {joint['val_foreground_iou']:.4f}{tail}, "
