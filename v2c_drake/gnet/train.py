@@ -486,12 +486,13 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
             counts[proc.rank::proc.world_size] = batch["crop_counts"]
             keep, crop_count = kept_crops(proc.total(counts), proc, config.max_crops, generator)
             images, crops, labels = batch["images"], batch["crops"], batch["crop_labels"]
+            if keep is not None:
+                crops, labels = crops[keep], labels[keep]
             if config.colour_augment:  # drawn for the global batch, so every process draws alike
                 gains = proc.share(colour_gains(len(batches[s]), generator))  # (this process's images, 3)
                 images = relight(images, gains)
-                crops = relight(crops, gains.repeat_interleave(batch["crop_counts"], dim=0))
-            if keep is not None:
-                crops, labels = crops[keep], labels[keep]
+                crop_gains = gains.repeat_interleave(batch["crop_counts"], dim=0)  # each crop its image's
+                crops = relight(crops, crop_gains if keep is None else crop_gains[keep])
             with proc.autocast():
                 seg, cls = joint(to_device(images), to_device(batch["seg_target"]), to_device(crops),
                                  to_device(labels), len(batches[s]) * pixels, crop_count)
