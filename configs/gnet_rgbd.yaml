@@ -3,8 +3,8 @@
 # runs it again; a flag on the command line overrides the value here. These values are also the
 # defaults of `v2c train gnet` (gnet.train.GNetRecipe).
 
-# The data set it assumes. Its first 2,000 images (and which of them are test) are those of the
-# 2,000-image set (`--images 2000 --seed 0`) the first two stages were trained on.
+# The data set it assumes: trained on its train split, validated on its val split; the test
+# split is read only by the evaluations.
 data: v2c data gnet --out data/gnet --images 5160 --seed 0
 
 model:
@@ -20,31 +20,19 @@ train:
   optimizer: {name: adam, lr: 2.0e-3, weight_decay: 1.0e-4}  # AdamW; the paper's SGD: `--optimizer sgd`
   schedule: {shape: cosine, per: step, warmup: 20}
   max_crops: 24
-  val_images: 24
+  val_images: 100
   seed: 0
+  colour_augment: true  # relit by shifts.TRAINING's gnet_brightness and gnet_colour_balance
   classifier:  # the classifier alone on crops of the SegNet's own clusters
     optimizer: {name: adam, lr: 1.0e-3, weight_decay: 1.0e-4}
     schedule: {shape: cosine, per: step, warmup: 0}
     batch_size: 64
     min_cluster_overlap: 0.5
 
-init: null  # the first stage starts from random weights
+init: null  # random weights
 
-# Three stages, each fine-tuning the weights of the one before (`--init`); each run of a stage
-# resumed the one before it with larger epoch counts (the cosine stretched to them).
 stages:
-  # 15 joint epochs, run as 5 and resumed to 15 (58 min). The shipped weights' first stage had
-  # raw depth / 1.5 m as the depth channel (the paper's); the code has only the height map above
-  # the table, so running this stage again trains it on the height map.
-  - name: raw_depth
-    images: 2000
-    runs: [{epochs: 5, classifier_epochs: 0}, {epochs: 15, classifier_epochs: 0}]
-  # the height map as the depth channel, then the classifier stage (37 min)
-  - name: height_map
-    images: 2000
-    runs: [{epochs: 5, classifier_epochs: 4}]
-  # all 5,160 images: 6 joint and 3 classifier epochs (65 min), then resumed with 5 classifier
-  # epochs (20 min)
-  - name: fine_tune
+  # 10 joint epochs, then 4 classifier-stage epochs, on the 3,081 training images
+  - name: train
     images: null
-    runs: [{epochs: 6, classifier_epochs: 3}, {epochs: 6, classifier_epochs: 5}]
+    runs: [{epochs: 10, classifier_epochs: 4}]

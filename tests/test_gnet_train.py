@@ -303,19 +303,15 @@ def test_train_gnet_reads_the_recipe_and_flags_override_it(data, tmp_path, capsy
     assert GNet.load(out).config == TINY
 
 
-def test_train_gnet_runs_the_shipped_recipe_on_a_set_smaller_than_its_stages(data, tmp_path, capsys):
-    # the stages' `images: 2000` take the first 2000 images of the set: all of a smaller one
+def test_train_gnet_runs_the_shipped_recipe(data, tmp_path, capsys):
     out = tmp_path / "w.pt"
     assert main(["train", "gnet", "--config", "configs/gnet_rgbd.yaml", "--data", str(data), "--out", str(out),
                  "--epochs", "1"]) == 0
-    assert "stage 3/3 (fine_tune)" in capsys.readouterr().out
+    assert f"Saved GNet-RGBD to {out} after 1 epochs + 4 classifier epochs" in capsys.readouterr().out
     shipped = override(load_recipe(CONFIGS_DIR / "gnet_rgbd.yaml", GNetRecipe), epochs=1)
     saved = torch.load(out, weights_only=True)
     assert saved["recipe"] == recipe_dict(shipped) and saved["recipe_sha256"] == recipe_sha256(recipe_dict(shipped))
-    for stage, weights in (("raw_depth", stage_weights(out, "raw_depth")),
-                           ("height_map", stage_weights(out, "height_map")), ("fine_tune", out)):
-        assert torch.load(checkpoint_path(weights), weights_only=True)["settings"]["stage"] == stage
-        assert GNet.load(weights).config == shipped.model
+    assert saved["recipe"]["train"]["colour_augment"] and GNet.load(out).config == shipped.model
 
 
 @pytest.mark.parametrize("change, message", [

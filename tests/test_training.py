@@ -14,7 +14,7 @@ from v2c_drake.cnet.model import CaptionConfig, CNet, model_config
 from v2c_drake.cnet.train import CaptionRecipe, EncoderRecipe
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import GNet
-from v2c_drake.gnet.train import GNetRecipe, override
+from v2c_drake.gnet.train import GNetRecipe, Run, Stage, override
 from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS
 from v2c_drake.training import (OptimizerConfig, Schedule, ScheduleConfig, load_recipe, recipe_dict,
                                 recipe_sha256)
@@ -35,10 +35,10 @@ def test_the_defaults_are_the_shipped_recipes(name, schema, default):
 
 def test_gnet_rgb_recipe_is_the_rgbd_one_on_rgb_and_the_smaller_set():
     rgb, rgbd = load_recipe(CONFIGS_DIR / "gnet_rgb.yaml", GNetRecipe), GNetRecipe()
-    assert rgb.model == override(rgbd, input="rgb").model and rgb.train == rgbd.train
-    assert [(s.name, s.images, s.runs) for s in rgb.stages] == [("train", 2000, rgb.stages[0].runs)]
-    assert [(r.epochs, r.classifier_epochs) for r in rgb.stages[0].runs] == [(5, 4)]
-    assert [s.name for s in rgbd.stages] == ["raw_depth", "height_map", "fine_tune"]
+    assert rgb.model == override(rgbd, input="rgb").model
+    assert (rgb.train.optimizer, rgb.train.schedule) == (rgbd.train.optimizer, rgbd.train.schedule)
+    assert [(s.name, s.images, s.runs) for s in rgb.stages] == [("train", 2000, (Run(5, 4),))]
+    assert [(s.name, s.images, s.runs) for s in rgbd.stages] == [("train", None, (Run(10, 4),))]
 
 
 @pytest.mark.parametrize("name, schema", [("gnet_rgbd", GNetRecipe), ("gnet_rgb", GNetRecipe)])
@@ -109,8 +109,11 @@ def test_gnet_override():
     assert not recipe.model.split_by_category
     assert recipe.train.optimizer == OptimizerConfig("sgd", lr=0.05, weight_decay=5e-4, momentum=0.9)
     # every stage's runs get the epoch count; runs then equal to the one before are dropped
-    assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in recipe.stages] == \
+    staged = dataclasses.replace(GNetRecipe(), stages=(Stage("a", (Run(5), Run(15))), Stage("b", (Run(5, 4),)),
+                                                       Stage("c", (Run(6, 3), Run(6, 5)))))
+    assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in override(staged, epochs=1).stages] == \
         [[(1, 0)], [(1, 4)], [(1, 3), (1, 5)]]
+    assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in recipe.stages] == [[(1, 4)]]
     assert override(GNetRecipe(), optimizer="adam") == GNetRecipe()  # the recipe's own Adam kept
     paper = override(GNetRecipe(), arch="paper").model.segnet
     assert (paper.widths, paper.convs_per_stage) == ((64, 128, 256, 512, 512), (2, 2, 3, 3, 3))

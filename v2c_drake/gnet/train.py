@@ -144,13 +144,9 @@ class GNetRecipe:
     data: str = "v2c data gnet --out data/gnet --images 5160 --seed 0"  # the set it assumes
     model: GNetConfig = GNetConfig(input="rgbd", segnet=SegNetConfig(in_channels=4, num_classes=NUM_CLASSES + 1),
                                    split_by_category=True)
-    train: GNetTrainConfig = GNetTrainConfig()
+    train: GNetTrainConfig = GNetTrainConfig(val_images=100, colour_augment=True)
     init: str | None = None  # GNet weights the first stage starts from (None: random weights)
-    stages: tuple[Stage, ...] = (
-        Stage("raw_depth", (Run(5), Run(15)), images=2000),
-        Stage("height_map", (Run(5, 4),), images=2000),
-        Stage("fine_tune", (Run(6, 3), Run(6, 5))),
-    )
+    stages: tuple[Stage, ...] = (Stage("train", (Run(10, 4),)),)
 
     def __post_init__(self):
         names = [s.name for s in self.stages]
