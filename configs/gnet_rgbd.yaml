@@ -36,3 +36,7 @@ stages:
   - name: train
     images: null
     runs: [{epochs: 10, classifier_epochs: 4}]
+  # then from those weights, a new cosine: 8 joint and 4 classifier epochs on the same images
+  - name: fine_tune
+    images: null
+    runs: [{epochs: 8, classifier_epochs: 4}]

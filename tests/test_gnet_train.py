@@ -307,11 +307,15 @@ def test_train_gnet_runs_the_shipped_recipe(data, tmp_path, capsys):
     out = tmp_path / "w.pt"
     assert main(["train", "gnet", "--config", "configs/gnet_rgbd.yaml", "--data", str(data), "--out", str(out),
                  "--epochs", "1"]) == 0
-    assert f"Saved GNet-RGBD to {out} after 1 epochs + 4 classifier epochs" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "stage 2/2 (fine_tune)" in printed and f"Saved GNet-RGBD to {out} after 1 epochs + 4 classifier" in printed
     shipped = override(load_recipe(CONFIGS_DIR / "gnet_rgbd.yaml", GNetRecipe), epochs=1)
     saved = torch.load(out, weights_only=True)
     assert saved["recipe"] == recipe_dict(shipped) and saved["recipe_sha256"] == recipe_sha256(recipe_dict(shipped))
-    assert saved["recipe"]["train"]["colour_augment"] and GNet.load(out).config == shipped.model
+    assert saved["recipe"]["train"]["colour_augment"]
+    for stage, weights in (("train", stage_weights(out, "train")), ("fine_tune", out)):
+        assert torch.load(checkpoint_path(weights), weights_only=True)["settings"]["stage"] == stage
+        assert GNet.load(weights).config == shipped.model
 
 
 @pytest.mark.parametrize("change, message", [

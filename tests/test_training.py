@@ -38,7 +38,8 @@ def test_gnet_rgb_recipe_is_the_rgbd_one_on_rgb_and_the_smaller_set():
     assert rgb.model == override(rgbd, input="rgb").model
     assert (rgb.train.optimizer, rgb.train.schedule) == (rgbd.train.optimizer, rgbd.train.schedule)
     assert [(s.name, s.images, s.runs) for s in rgb.stages] == [("train", 2000, (Run(5, 4),))]
-    assert [(s.name, s.images, s.runs) for s in rgbd.stages] == [("train", None, (Run(10, 4),))]
+    assert [(s.name, s.images, s.runs) for s in rgbd.stages] == [("train", None, (Run(10, 4),)),
+                                                                 ("fine_tune", None, (Run(8, 4),))]
 
 
 @pytest.mark.parametrize("name, schema", [("gnet_rgbd", GNetRecipe), ("gnet_rgb", GNetRecipe)])
@@ -113,7 +114,7 @@ def test_gnet_override():
                                                        Stage("c", (Run(6, 3), Run(6, 5)))))
     assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in override(staged, epochs=1).stages] == \
         [[(1, 0)], [(1, 4)], [(1, 3), (1, 5)]]
-    assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in recipe.stages] == [[(1, 4)]]
+    assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in recipe.stages] == [[(1, 4)], [(1, 4)]]
     assert override(GNetRecipe(), optimizer="adam") == GNetRecipe()  # the recipe's own Adam kept
     paper = override(GNetRecipe(), arch="paper").model.segnet
     assert (paper.widths, paper.convs_per_stage) == ((64, 128, 256, 512, 512), (2, 2, 3, 3, 3))

@@ -146,7 +146,7 @@ class GNetRecipe:
                                    split_by_category=True)
     train: GNetTrainConfig = GNetTrainConfig(val_images=100, colour_augment=True)
     init: str | None = None  # GNet weights the first stage starts from (None: random weights)
-    stages: tuple[Stage, ...] = (Stage("train", (Run(10, 4),)),)
+    stages: tuple[Stage, ...] = (Stage("train", (Run(10, 4),)), Stage("fine_tune", (Run(8, 4),)))
 
     def __post_init__(self):
         names = [s.name for s in self.stages]
