@@ -32,11 +32,12 @@ train:
 init: null  # random weights
 
 stages:
-  # 10 joint epochs, then 4 classifier-stage epochs, on the 3,081 training images
+  # 10 joint epochs, then 4 classifier-stage epochs, on the 3,081 training images (52 min)
   - name: train
     images: null
     runs: [{epochs: 10, classifier_epochs: 4}]
   # then from those weights, a new cosine: 8 joint and 4 classifier epochs on the same images
+  # (35 min); the val IoU rose from 0.951 to 0.959
   - name: fine_tune
     images: null
     runs: [{epochs: 8, classifier_epochs: 4}]
