@@ -194,6 +194,10 @@ def test_eval_writes_the_metrics(runs, data, tmp_path, capsys):
     assert 0.0 <= result["foreground_iou"] <= 1.0 and result["images"] == 4
     assert "foreground IoU" in capsys.readouterr().out
     assert result == evaluate(GNet.load(out / "full.pt"), data, "all", progress=False)
+    for name, c in result["per_category"].items():  # every misread found object, by the label it got
+        assert name not in c["read_as"] and all(n > 0 for n in c["read_as"].values())
+        correct = round(c["class_accuracy"] * c["found"]) if c["found"] else 0
+        assert sum(c["read_as"].values()) == c["found"] - correct
 
 
 def test_symmetric_objects_accept_equivalent_closing_directions():

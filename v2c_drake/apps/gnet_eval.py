@@ -17,8 +17,9 @@ Metrics (``evaluate``):
   ``rectangle_accuracy_strict`` is the same without this symmetry rule.
 - ``class_accuracy``: over the found objects, the fraction whose matching rectangle carries the
   object's category (the classifier's label).
-- ``per_category``: for each category, ``objects``, ``found``, ``rectangle_accuracy`` and
-  ``class_accuracy``.
+- ``per_category``: for each category, ``objects``, ``found``, ``rectangle_accuracy``,
+  ``class_accuracy`` and ``read_as`` (the wrong labels its found objects were given: label ->
+  count, most frequent first).
 - ``images``, ``objects``, ``predictions`` and ``false_positives`` (predictions matching no
   object) as counts.
 """
@@ -28,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
+from collections import Counter
 
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.gnet.grasp import Grasp, rectangle_iou, rectangle_matches
@@ -78,6 +80,7 @@ def evaluate(model: GNet, data: str | pathlib.Path, split: str = "test", progres
     indices = dataset_indices(data, split)
     inter = union = 0
     counts = {name: {"objects": 0, "found": 0, "found_strict": 0, "correct": 0} for name in CATEGORY_NAMES}
+    read_as = {name: Counter() for name in CATEGORY_NAMES}  # category -> the wrong labels given to it
     predictions = false_positives = 0
     for index in progress_bar(indices, desc="eval gnet", unit="img", disable=not progress):
         ex = Example(pathlib.Path(data), index)
@@ -98,6 +101,8 @@ def evaluate(model: GNet, data: str | pathlib.Path, split: str = "test", progres
             if j in matched:
                 c["found"] += 1
                 c["correct"] += matched[j].label == o["category"]
+                if matched[j].label != o["category"]:
+                    read_as[o["category"]][matched[j].label] += 1
     total = {k: sum(c[k] for c in counts.values()) for k in ("objects", "found", "found_strict", "correct")}
     ratio = lambda a, b: a / b if b else None  # None (JSON null) when there is nothing to count
     return {
@@ -112,7 +117,8 @@ def evaluate(model: GNet, data: str | pathlib.Path, split: str = "test", progres
         "per_category": {
             name: {"objects": c["objects"], "found": c["found"],
                    "rectangle_accuracy": ratio(c["found"], c["objects"]),
-                   "class_accuracy": ratio(c["correct"], c["found"])}
+                   "class_accuracy": ratio(c["correct"], c["found"]),
+                   "read_as": dict(read_as[name].most_common())}
             for name, c in counts.items()
         },
     }
@@ -128,9 +134,10 @@ def format_table(result: dict) -> str:
         f"class accuracy      {f(result['class_accuracy'])}",
         f"rectangle accuracy  {f(result['rectangle_accuracy'])} "
         f"(strict, no symmetry: {f(result['rectangle_accuracy_strict'])})",
-        f"{'category':<14} {'objects':>7} {'found':>6} {'rect acc':>9} {'class acc':>10}",
+        f"{'category':<14} {'objects':>7} {'found':>6} {'rect acc':>9} {'class acc':>10}  read as",
     ]
     for name, c in result["per_category"].items():
+        misread = ", ".join(f"{label} {n}" for label, n in c["read_as"].items())
         lines.append(f"{name:<14} {c['objects']:>7} {c['found']:>6} {f(c['rectangle_accuracy'], 9)} "
-                     f"{f(c['class_accuracy'], 10)}")
+                     f"{f(c['class_accuracy'], 10)}  {misread}".rstrip())
     return "\n".join(lines)
