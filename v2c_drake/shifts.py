@@ -214,7 +214,8 @@ SHIFTS: dict[str, Shift] = {s.name: s for s in (
     Shift("camera", CameraShift(), "each axis +-3 cm, each angle +-3 deg", ("gnet", "grasp", "imitation")),
     Shift("demo_camera", DemoCameraShift(), "each axis +-3 cm, each angle +-2 deg", ("caption", "imitation")),
     Shift("lighting", LightingShift(), "headlight 0.8-1.2 and 0-2 world lights 0.2-0.7 of near-white "
-          "colour (GNet); 1-2 lights 0.8-1.3 within 40 deg of vertical (demonstrations)", FIGURES),
+          "colour, GNet-RGBD's images relit x0.77-1.23, each channel +-10% (GNet); 1-2 lights 0.8-1.3 "
+          "within 40 deg of vertical (demonstrations)", FIGURES),
     Shift("table", TableShift(), "plain, noise, wood grain or tiles in the wood/grey/blue palette "
           "(GNet); the station's plain table (demonstrations)", ("gnet", "caption")),
     Shift("scale", ScaleShift(), "0.9-1.1 per object", ("gnet",)),
