@@ -79,8 +79,8 @@ def evaluate(model: GNet, data: str | pathlib.Path, split: str = "test", progres
     networks run on the device of ``model``'s weights."""
     indices = dataset_indices(data, split)
     inter = union = 0
-    counts = {name: {"objects": 0, "found": 0, "found_strict": 0, "correct": 0} for name in CATEGORY_NAMES}
-    read_as = {name: Counter() for name in CATEGORY_NAMES}  # category -> the wrong labels given to it
+    counts = {name: {"objects": 0, "found": 0, "found_strict": 0, "correct": 0, "read_as": Counter()}
+              for name in CATEGORY_NAMES}  # read_as: the wrong labels given to the category's objects
     predictions = false_positives = 0
     for index in progress_bar(indices, desc="eval gnet", unit="img", disable=not progress):
         ex = Example(pathlib.Path(data), index)
@@ -100,9 +100,10 @@ def evaluate(model: GNet, data: str | pathlib.Path, split: str = "test", progres
             c["found_strict"] += j in strict
             if j in matched:
                 c["found"] += 1
-                c["correct"] += matched[j].label == o["category"]
-                if matched[j].label != o["category"]:
-                    read_as[o["category"]][matched[j].label] += 1
+                if matched[j].label == o["category"]:
+                    c["correct"] += 1
+                else:
+                    c["read_as"][matched[j].label] += 1
     total = {k: sum(c[k] for c in counts.values()) for k in ("objects", "found", "found_strict", "correct")}
     ratio = lambda a, b: a / b if b else None  # None (JSON null) when there is nothing to count
     return {
@@ -118,7 +119,7 @@ def evaluate(model: GNet, data: str | pathlib.Path, split: str = "test", progres
             name: {"objects": c["objects"], "found": c["found"],
                    "rectangle_accuracy": ratio(c["found"], c["objects"]),
                    "class_accuracy": ratio(c["correct"], c["found"]),
-                   "read_as": dict(read_as[name].most_common())}
+                   "read_as": dict(c["read_as"].most_common())}
             for name, c in counts.items()
         },
     }
