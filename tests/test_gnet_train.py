@@ -14,6 +14,7 @@ import torch
 from v2c_drake.apps.cli import main
 from v2c_drake.apps.gnet_eval import evaluate
 from v2c_drake.errors import InputError
+from v2c_drake.gnet import augment
 from v2c_drake.gnet import train as gnet_train
 from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.model import GNet, GNetConfig
@@ -82,11 +83,11 @@ def test_resume_continues_from_the_checkpoint(runs):
     assert GNet.load(out / "part.pt").config == TINY
 
 
-@pytest.mark.parametrize("colour_augment", [False, True])
-def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, colour_augment):
+@pytest.mark.parametrize("augment", [False, True])
+def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, augment):
     """Killed after the first joint epoch and again after the first classifier epoch, a run of
     2 + 2 epochs ends with the weights of one never interrupted, bit for bit."""
-    dropout = dataclasses.replace(recipe(Run(2, 2), colour_augment=colour_augment), model=dataclasses.replace(
+    dropout = dataclasses.replace(recipe(Run(2, 2), colour_augment=augment, table_augment=augment), model=dataclasses.replace(
         TINY, classifier=dataclasses.replace(TINY.classifier, dropout=0.3)))  # the global RNG matters
     history = train(data, tmp_path / "whole.pt", dropout, **QUIET)
     saves = []
@@ -113,15 +114,38 @@ def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, colour_au
 def test_relight_scales_the_colour_channels_and_keeps_the_height_map():
     images = torch.full((2, 4, 3, 5), 0.5)
     gains = torch.tensor([[0.8, 1.0, 1.2], [2.5, 0.5, 1.0]])
-    out = gnet_train.relight(images, gains)
+    out = augment.relight(images, gains)
     assert torch.allclose(out[0, :3, 0, 0], torch.tensor([0.4, 0.5, 0.6]))
     assert torch.allclose(out[1, :3, 0, 0], torch.tensor([1.0, 0.25, 0.5]))  # clipped to 1
     assert torch.equal(out[:, 3], images[:, 3]) and torch.equal(images, torch.full((2, 4, 3, 5), 0.5))
 
 
-def test_colour_augment_changes_the_training_and_is_reproducible(data, tmp_path, runs):
+def test_repaint_paints_the_background_only_and_keeps_its_shading():
+    images = torch.rand(3, 4, 12, 16, generator=torch.Generator().manual_seed(1))
+    seg_target = torch.zeros(3, 12, 16, dtype=torch.long)
+    seg_target[:, 4:8, 5:11] = 3  # an object
+    draws = augment.repaint_draws(3, torch.Generator().manual_seed(2))
+    draws = dataclasses.replace(draws, used=torch.tensor([True, True, False]), stripes=torch.tensor([True, False, True]))
+    out = augment.repaint(images, seg_target, draws)
+    obj = seg_target == 3
+    assert torch.equal(out[:, :, 4:8, 5:11], images[:, :, 4:8, 5:11]) and torch.equal(out[:, 3], images[:, 3])
+    assert torch.equal(out[2], images[2])  # not drawn for repainting
+    for i in (0, 1):
+        assert not torch.allclose(out[i, :3][:, ~obj[i]], images[i, :3][:, ~obj[i]])
+    # a shadow stays a shadow: background at half the (median) brightness is painted at half
+    shadowed = torch.full((1, 3, 12, 16), 0.6)
+    shadowed[:, :, :, :4] = 0.3
+    first = draws.share(lambda t: t[:1])
+    background = torch.zeros(1, 12, 16, dtype=torch.long)
+    painted = augment.repaint(shadowed, background, first)
+    plain = augment.repaint(torch.full((1, 3, 12, 16), 0.6), background, first)
+    assert torch.allclose(painted[..., :4], 0.5 * plain[..., :4]) and torch.equal(painted[..., 4:], plain[..., 4:])
+
+
+@pytest.mark.parametrize("augmentation", ["colour_augment", "table_augment"])
+def test_augmented_training_differs_and_is_reproducible(data, tmp_path, runs, augmentation):
     _, full, *_ = runs
-    augmented = recipe(Run(4, 1), colour_augment=True)
+    augmented = recipe(Run(4, 1), **{augmentation: True})
     first = train(data, tmp_path / "a.pt", augmented, **QUIET)
     train(data, tmp_path / "b.pt", augmented, **QUIET)
     assert same_weights(GNet.load(tmp_path / "a.pt"), GNet.load(tmp_path / "b.pt"))

@@ -16,7 +16,7 @@ from pydrake.math import RollPitchYaw
 from v2c_drake import shifts as S
 from v2c_drake.apps import cli, shift_eval
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.train import colour_gains
+from v2c_drake.gnet.augment import colour_gains, held_out_table_colours, repaint_draws
 from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone
@@ -67,6 +67,9 @@ def test_training_never_draws_a_held_out_value():
     assert gnet_elevation.min() > lighting.elevation_deg[1] and demo_elevation > lighting.elevation_deg[1]
     # table, scale, clutter, noise, speed: outside the ranges as written
     assert not set(S.TableShift().textures) & set(T.table_textures)
+    repainted = repaint_draws(DRAWS, torch.Generator().manual_seed(0)).colours.reshape(-1, 3)
+    distance = (repainted[:, None] - held_out_table_colours()[None]).abs().amax(-1).amin(-1)
+    assert distance.min() >= T.gnet_repaint_colour_margin
     assert all(not T.object_scale[0] <= f <= T.object_scale[1] for f in S.ScaleShift().factors)
     assert S.ClutterShift().objects[0] > T.objects_per_image[1]
     noise = S.NoiseShift()

@@ -3,7 +3,7 @@
 Two things live here, as data, side by side:
 
 - ``TRAINING`` (``TrainingRanges``): every range the data generators (``synth.gnet_scenes``,
-  ``synth.demos``, ``synth.hand``) and GNet's training augmentation (``gnet.train``) draw their
+  ``synth.demos``, ``synth.hand``) and GNet's training augmentation (``gnet.augment``) draw their
   randomisation from. They read these numbers, and nothing else, so the training distribution
   is written in this one place.
 - ``SHIFTS``: the named held-out shifts (``camera``, ``demo_camera``, ``lighting``, ``table``,
@@ -67,6 +67,14 @@ class TrainingRanges:
     # headlight intensities 0.62-1.48, still inside the held-out lighting's gap (0.6, 1.5)
     gnet_brightness: tuple[float, float] = (0.77, 1.23)
     gnet_colour_balance: float = 0.1
+    # ... and may repaint an image's background (``GNetTrainConfig.table_augment``,
+    # gnet.augment.repaint) with probability gnet_repaint_probability: stripes (period in
+    # pixels at the network's resolution) or two-colour blotches, families neither the generator
+    # nor the held-out table shift draws, in colours at least gnet_repaint_colour_margin
+    # (max-channel) from every held-out table colour
+    gnet_repaint_probability: float = 0.5
+    gnet_repaint_stripe_period: tuple[float, float] = (6.0, 40.0)
+    gnet_repaint_colour_margin: float = 0.15
     # demonstration lights: 1-2 directional world lights of direction (u, v, -1) normalised with
     # |u|, |v| <= demo_light_slope, each channel of the colour 1 - U(0, demo_light_tint)
     demo_light_intensity: tuple[float, float] = (0.8, 1.3)

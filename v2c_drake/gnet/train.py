@@ -27,11 +27,12 @@ classifier sees predicted masks, rounder and coarser than the renderer's: on gro
 the jointly trained classifier is 98.7% right, on predicted ones 70% (a red block's blob reads
 as a red cup, a lemon's as a yellow block).
 
-With ``colour_augment`` every training image is relit as it is used (``relight``): its
+With ``colour_augment`` every training image is relit as it is used (``augment.relight``): its
 colour channels, and those of its crops, times a brightness and a colour balance drawn from
-``shifts.TRAINING`` (``gnet_brightness``, ``gnet_colour_balance``), in the joint epochs and in
-the classifier stage alike. This widens the lighting GNet learns from beyond the rendered
-lights' ranges while staying clear of the held-out ``lighting`` shift's values.
+``shifts.TRAINING``, in the joint epochs and in the classifier stage alike; with
+``table_augment`` some images' backgrounds are repainted (``augment.repaint``) in the joint
+epochs. They widen the lighting and the table tops GNet learns from beyond the rendered ones
+while staying clear of the held-out ``lighting`` and ``table`` shifts' values.
 
 A recipe's ``stages`` run in order, each starting from the weights of the one before (the first
 from ``init``, or random weights); a stage before the last writes its weights beside ``out`` as
@@ -66,13 +67,13 @@ import torch.nn.functional as F
 
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.errors import InputError
+from v2c_drake.gnet.augment import colour_gains, relight, repaint, repaint_draws
 from v2c_drake.gnet.colour_mask import classifier_input
 from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
 from v2c_drake.paths import resolve
 from v2c_drake.progress import progress_bar
-from v2c_drake.shifts import TRAINING
 from v2c_drake.training import (OptimizerConfig, Process, Schedule, ScheduleConfig, checkpoint_path,
                                 cpu_interface, load_checkpoint, make_optimizer, recipe_dict, restore,
                                 save_checkpoint, seed_everything, start_process)
@@ -104,7 +105,8 @@ class GNetTrainConfig:
     max_crops: int = 24  # classifier crops per step, a random subset of the batch's objects
     val_images: int = 24  # val-split images for the per-epoch foreground IoU
     seed: int = 0
-    colour_augment: bool = False  # relight each training image and its crops (``relight``)
+    colour_augment: bool = False  # relight each training image and its crops (``augment.relight``)
+    table_augment: bool = False  # repaint some training images' backgrounds (``augment.repaint``)
     classifier: ClassifierStageConfig = ClassifierStageConfig()
 
     def __post_init__(self):
@@ -301,24 +303,6 @@ class JointLoss(torch.nn.Module):
         return seg, F.cross_entropy(self.model.classifier(crops), crop_labels, reduction="sum") / crop_count
 
 
-def colour_gains(count: int, generator: torch.Generator) -> torch.Tensor:
-    """(count, 3) factors for the colour channels of ``count`` images: a brightness b ~
-    U(``TRAINING.gnet_brightness``) times, per channel, 1 + U(-c, c), c =
-    ``TRAINING.gnet_colour_balance``."""
-    low, high = TRAINING.gnet_brightness
-    brightness = low + (high - low) * torch.rand(count, 1, generator=generator)
-    balance = 1 + TRAINING.gnet_colour_balance * (2 * torch.rand(count, 3, generator=generator) - 1)
-    return brightness * balance
-
-
-def relight(images: torch.Tensor, gains: torch.Tensor) -> torch.Tensor:
-    """``images`` (n, C, h, w) in [0, 1] with colour in channels 0-2 (any others, e.g. the
-    height map, are kept) -> a copy with the colour times ``gains`` (n, 3), clipped to [0, 1]."""
-    out = images.clone()
-    out[:, :3] = (out[:, :3] * gains[:, :, None, None]).clamp_(0, 1)
-    return out
-
-
 def kept_crops(counts: torch.Tensor, proc: Process, max_crops: int,
                generator: torch.Generator) -> tuple[torch.Tensor | None, int]:
     """Which of this process's crops a step's L_cls takes, and how many the global batch's takes:
@@ -452,8 +436,8 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
     Each epoch's order of the training images is drawn in this process from ``generator``, and
     a DataLoader with ``loader_workers`` workers reads ``proc``'s share of each batch of it (so
     the batches do not depend on the workers: they draw nothing at random); the crops a step
-    keeps are drawn here too (``kept_crops``), and, with ``config.colour_augment``, each
-    image's colour gains (``colour_gains``). With several processes every batch needs an
+    keeps are drawn here too (``kept_crops``), and so are the augmentations' values
+    (``repaint_draws``, ``colour_gains``). With several processes every batch needs an
     image for each (InputError otherwise)."""
     steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
     last = len(train_set) - (steps_per_epoch - 1) * config.batch_size
@@ -484,6 +468,9 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
             images, crops, labels = batch["images"], batch["crops"], batch["crop_labels"]
             if keep is not None:
                 crops, labels = crops[keep], labels[keep]
+            if config.table_augment:  # drawn for the global batch, as the gains below
+                draws = repaint_draws(len(batches[s]), generator).share(proc.share)
+                images = repaint(images, batch["seg_target"], draws)
             if config.colour_augment:  # drawn for the global batch, so every process draws alike
                 gains = proc.share(colour_gains(len(batches[s]), generator))  # (this process's images, 3)
                 images = relight(images, gains)
