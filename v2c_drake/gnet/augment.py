@@ -6,7 +6,7 @@ from ``shifts.TRAINING``, clear of the held-out shifts' values.
   balance (``colour_gains``), for the ``lighting`` shift's dim, bright and tinted scenes.
 - ``repaint`` (``table_augment``): the background (every pixel of segmentation class 0) painted
   over with a table top of a family the generator never renders (``repaint_draws``: stripes or
-  two-colour blotches, colours anywhere in the RGB cube but near a held-out table colour),
+  two-colour blotches, colours anywhere in the RGB cube except near a held-out table colour),
   shaded as the rendered background was, so shadows stay; for the ``table`` shift's unseen
   table tops.
 
