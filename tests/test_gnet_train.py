@@ -87,7 +87,8 @@ def test_resume_continues_from_the_checkpoint(runs):
 def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, augment):
     """Killed after the first joint epoch and again after the first classifier epoch, a run of
     2 + 2 epochs ends with the weights of one never interrupted, bit for bit."""
-    dropout = dataclasses.replace(recipe(Run(2, 2), colour_augment=augment, table_augment=augment), model=dataclasses.replace(
+    dropout = dataclasses.replace(recipe(Run(2, 2), colour_augment=augment, table_augment=augment,
+                                         blur_augment=augment), model=dataclasses.replace(
         TINY, classifier=dataclasses.replace(TINY.classifier, dropout=0.3)))  # the global RNG matters
     history = train(data, tmp_path / "whole.pt", dropout, **QUIET)
     saves = []
@@ -142,7 +143,24 @@ def test_repaint_paints_the_background_only_and_keeps_its_shading():
     assert torch.allclose(painted[..., :4], 0.5 * plain[..., :4]) and torch.equal(painted[..., 4:], plain[..., 4:])
 
 
-@pytest.mark.parametrize("augmentation", ["colour_augment", "table_augment"])
+def test_blur_smears_the_colour_of_the_drawn_images_only():
+    images = torch.zeros(3, 4, 15, 21)
+    images[:, :3, 7, 10] = 1.0  # a bright dot
+    images[:, 3] = torch.rand(3, 15, 21, generator=torch.Generator().manual_seed(0))
+    draws = augment.BlurDraws(used=torch.tensor([True, True, False]), length=torch.tensor([4.0, 4.0, 4.0]),
+                              angle=torch.tensor([0.0, torch.pi / 2, 0.0]))
+    out = augment.blur(images, draws)
+    assert torch.equal(out[2], images[2]) and torch.equal(out[:, 3], images[:, 3])
+    assert torch.allclose(out[:2, :3].sum((2, 3)), torch.ones(2, 3))  # nothing lost or added
+    along_rows = (out[0, 0] > 1e-6).nonzero()  # a horizontal smear over 4 pixels: one row, five columns
+    assert set(along_rows[:, 0].tolist()) == {7} and set(along_rows[:, 1].tolist()) == set(range(8, 13))
+    along_columns = (out[1, 0] > 1e-6).nonzero()  # cos(pi / 2) is not quite 0
+    assert set(along_columns[:, 1].tolist()) == {10} and set(along_columns[:, 0].tolist()) == set(range(5, 10))
+    flat = torch.full((1, 3, 6, 6), 0.4)  # an even image stays even, to its borders
+    assert torch.allclose(augment.blur(flat, draws.share(lambda t: t[:1])), flat)
+
+
+@pytest.mark.parametrize("augmentation", ["colour_augment", "table_augment", "blur_augment"])
 def test_augmented_training_differs_and_is_reproducible(data, tmp_path, runs, augmentation):
     _, full, *_ = runs
     augmented = recipe(Run(4, 1), **{augmentation: True})

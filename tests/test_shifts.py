@@ -16,7 +16,9 @@ from pydrake.math import RollPitchYaw
 from v2c_drake import shifts as S
 from v2c_drake.apps import cli, shift_eval
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.augment import colour_gains, held_out_table_colours, repaint_draws
+from v2c_drake.cnet.maskers import ROBOT_IMAGE, dataset_scale
+from v2c_drake.gnet.augment import blur_draws, colour_gains, held_out_table_colours, repaint_draws
+from v2c_drake.gnet.model import GNetConfig
 from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone
@@ -76,6 +78,11 @@ def test_training_never_draws_a_held_out_value():
     assert noise.rgb_noise_sigma[0] > T.rgb_noise_sigma[1] and noise.band_dropout > T.depth_band_dropout
     assert noise.extra_holes[0] > T.depth_holes[1] and noise.depth_sigma_factor > 1
     assert noise.motion_blur_px[0] > T.demo_motion_blur_px
+    # GNet's smear (gnet.augment.blur), at the network's resolution, on a demonstration frame
+    # GNet-RGB masks: frame pixels = network pixels x camera / network size / dataset_scale
+    smear = blur_draws(DRAWS, torch.Generator().manual_seed(0)).length.max()
+    frame_px = smear * ROBOT_IMAGE[0] / GNetConfig().resolution[0] / dataset_scale()
+    assert smear <= T.gnet_motion_blur_px[1] and frame_px < noise.motion_blur_px[0]
     durations = rng.uniform(*T.demo_duration_s, DRAWS)
     for factor in S.SpeedShift().factors:
         assert not ((durations * factor >= T.demo_duration_s[0]) & (durations * factor <= T.demo_duration_s[1])).any()

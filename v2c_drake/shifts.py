@@ -75,6 +75,13 @@ class TrainingRanges:
     gnet_repaint_probability: float = 0.5
     gnet_repaint_stripe_period: tuple[float, float] = (6.0, 40.0)
     gnet_repaint_colour_margin: float = 0.15
+    # ... and may smear an image (``GNetTrainConfig.blur_augment``, gnet.augment.blur) with
+    # probability gnet_blur_probability along a uniform direction over U(gnet_motion_blur_px)
+    # pixels at the network's resolution (half the camera's): at most 8 camera pixels, which on
+    # a demonstration frame GNet-RGB masks (1.89 camera pixels per frame pixel,
+    # ``cnet.maskers.dataset_scale``) is 4.2 frame pixels, short of the noise shift's 5-9
+    gnet_blur_probability: float = 0.5
+    gnet_motion_blur_px: tuple[float, float] = (0.5, 4.0)
     # demonstration lights: 1-2 directional world lights of direction (u, v, -1) normalised with
     # |u|, |v| <= demo_light_slope, each channel of the colour 1 - U(0, demo_light_tint)
     demo_light_intensity: tuple[float, float] = (0.8, 1.3)

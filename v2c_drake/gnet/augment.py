@@ -1,5 +1,5 @@
 """GNet's training-time augmentation: what the rendered images do not vary enough, drawn as the
-images are used. Both are switched on per recipe (``GNetTrainConfig``) and draw their ranges
+images are used. Each is switched on per recipe (``GNetTrainConfig``) and draw their ranges
 from ``shifts.TRAINING``, clear of the held-out shifts' values.
 
 - ``relight`` (``colour_augment``): the colour channels times a brightness and a colour
@@ -9,6 +9,8 @@ from ``shifts.TRAINING``, clear of the held-out shifts' values.
   two-colour blotches, colours anywhere in the RGB cube except near a held-out table colour),
   shaded as the rendered background was, so shadows stay; for the ``table`` shift's unseen
   table tops.
+- ``blur`` (``blur_augment``): some images smeared along a random direction (``blur_draws``),
+  shorter than the ``noise`` shift's motion blur of the demonstration frames that GNet-RGB masks.
 
 Draws take a ``torch.Generator`` and fixed numbers of values per image, so a run is the same
 whether its images are read by one process or shared among several (draw for the global batch,
@@ -19,6 +21,7 @@ colour in channels 0-2; other channels (the height map) are left alone.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import torch
 
@@ -122,4 +125,63 @@ def repaint(images: torch.Tensor, seg_target: torch.Tensor, draws: RepaintDraws)
         brightness = images[i, :3].mean(0)  # (h, w)
         shade = (brightness / brightness[background].median().clamp_min(1e-3)).clamp(0, 1.5)
         out[i, :3] = torch.where(background, (table[i] * shade).clamp(0, 1), images[i, :3])
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class BlurDraws:
+    """The random values of ``blur`` for n images (tensors with a first axis of n)."""
+
+    used: torch.Tensor  # (n,) bool: blur this image
+    length: torch.Tensor  # (n,) the smear's length (pixels of the network's resolution)
+    angle: torch.Tensor  # (n,) its direction (rad, image frame)
+
+    def share(self, share) -> BlurDraws:
+        """These draws' images that ``share`` (``Process.share``) keeps."""
+        return BlurDraws(*(share(getattr(self, f.name)) for f in dataclasses.fields(self)))
+
+
+def blur_draws(count: int, generator: torch.Generator) -> BlurDraws:
+    """``blur``'s values for ``count`` images: with probability ``TRAINING.gnet_blur_probability``
+    an image is smeared over U(``TRAINING.gnet_motion_blur_px``) pixels in a uniform direction."""
+    low, high = TRAINING.gnet_motion_blur_px
+    rand = lambda *shape: torch.rand(*shape, generator=generator)
+    return BlurDraws(used=rand(count) < TRAINING.gnet_blur_probability,
+                     length=low + (high - low) * rand(count), angle=torch.pi * rand(count))
+
+
+def line_kernels(length: torch.Tensor, angle: torch.Tensor, samples: int = 33) -> torch.Tensor:
+    """(n, K, K) kernels summing to 1, each a segment of ``length`` (n,) pixels through the centre
+    at ``angle`` (n,) rad (x right, y down): ``samples`` points along it splatted bilinearly, so
+    lengths need not be whole pixels; K = 2 ceil(max length / 2) + 1."""
+    half = math.ceil(float(length.max()) / 2) if len(length) else 0
+    size = 2 * half + 1
+    t = torch.linspace(-0.5, 0.5, samples)  # (m,) along the segment
+    x = half + t * (length * torch.cos(angle))[:, None]  # (n, m) kernel columns
+    y = half + t * (length * torch.sin(angle))[:, None]  # (n, m) kernel rows
+    kernels = torch.zeros(len(length), size * size)
+    for dx in (0, 1):
+        for dy in (0, 1):
+            xi, yi = x.floor() + dx, y.floor() + dy  # a neighbouring pixel, off the grid only
+            weight = (1 - (x - xi).abs()) * (1 - (y - yi).abs())  # where its weight is 0
+            inside = (xi >= 0) & (xi <= size - 1) & (yi >= 0) & (yi <= size - 1)
+            kernels.scatter_add_(1, (yi.clamp(0, size - 1) * size + xi.clamp(0, size - 1)).long(),
+                                 weight * inside)
+    return (kernels / kernels.sum(1, keepdim=True)).reshape(-1, size, size)
+
+
+def blur(images: torch.Tensor, draws: BlurDraws) -> torch.Tensor:
+    """``images`` (n, C, h, w) -> a copy whose colour channels of the images ``draws.used`` are
+    convolved with ``line_kernels`` of their draws (the border pixels repeated outwards)."""
+    out = images.clone()
+    chosen = torch.nonzero(draws.used).flatten()
+    if len(chosen) == 0:
+        return out
+    kernels = line_kernels(draws.length[chosen], draws.angle[chosen])  # (k, K, K)
+    pad = kernels.shape[-1] // 2
+    colour = torch.nn.functional.pad(images[chosen, :3], (pad,) * 4, mode="replicate")  # (k, 3, h+2p, w+2p)
+    k, _, h, w = colour.shape
+    weight = kernels.repeat_interleave(3, dim=0)[:, None]  # (3k, 1, K, K)
+    smeared = torch.nn.functional.conv2d(colour.reshape(1, 3 * k, h, w), weight, groups=3 * k)
+    out[chosen, :3] = smeared.reshape(k, 3, *images.shape[-2:])
     return out

@@ -30,9 +30,11 @@ as a red cup, a lemon's as a yellow block).
 With ``colour_augment`` every training image is relit as it is used (``augment.relight``): its
 colour channels, and those of its crops, times a brightness and a colour balance drawn from
 ``shifts.TRAINING``, in the joint epochs and in the classifier stage alike; with
-``table_augment`` some images' backgrounds are repainted (``augment.repaint``) in the joint
-epochs. They widen the lighting and the table tops GNet learns from beyond the rendered ones
-while staying clear of the held-out ``lighting`` and ``table`` shifts' values.
+``table_augment`` some images' backgrounds are repainted (``augment.repaint``) and with
+``blur_augment`` some are smeared (``augment.blur``), both in the joint epochs (the SegNet's
+images, not the classifier's crops). They widen the lighting, the table tops and the sharpness
+GNet learns from beyond the rendered ones while staying clear of the held-out ``lighting``,
+``table`` and ``noise`` shifts' values.
 
 A recipe's ``stages`` run in order, each starting from the weights of the one before (the first
 from ``init``, or random weights); a stage before the last writes its weights beside ``out`` as
@@ -67,7 +69,7 @@ import torch.nn.functional as F
 
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.augment import colour_gains, relight, repaint, repaint_draws
+from v2c_drake.gnet.augment import blur, blur_draws, colour_gains, relight, repaint, repaint_draws
 from v2c_drake.gnet.colour_mask import classifier_input
 from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
@@ -107,6 +109,7 @@ class GNetTrainConfig:
     seed: int = 0
     colour_augment: bool = False  # relight each training image and its crops (``augment.relight``)
     table_augment: bool = False  # repaint some training images' backgrounds (``augment.repaint``)
+    blur_augment: bool = False  # smear some training images (``augment.blur``)
     classifier: ClassifierStageConfig = ClassifierStageConfig()
 
     def __post_init__(self):
@@ -437,7 +440,7 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
     a DataLoader with ``loader_workers`` workers reads ``proc``'s share of each batch of it (so
     the batches do not depend on the workers: they draw nothing at random); the crops a step
     keeps are drawn here too (``kept_crops``), and so are the augmentations' values
-    (``repaint_draws``, ``colour_gains``). With several processes every batch needs an
+    (``repaint_draws``, ``colour_gains``, ``blur_draws``). With several processes every batch needs an
     image for each (InputError otherwise)."""
     steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
     last = len(train_set) - (steps_per_epoch - 1) * config.batch_size
@@ -476,6 +479,8 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
                 images = relight(images, gains)
                 crop_gains = gains.repeat_interleave(batch["crop_counts"], dim=0)  # each crop its image's
                 crops = relight(crops, crop_gains if keep is None else crop_gains[keep])
+            if config.blur_augment:  # the camera's smear, after the scene's light
+                images = blur(images, blur_draws(len(batches[s]), generator).share(proc.share))
             with proc.autocast():
                 seg, cls = joint(to_device(images), to_device(batch["seg_target"]), to_device(crops),
                                  to_device(labels), len(batches[s]) * pixels, crop_count)
