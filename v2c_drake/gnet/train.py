@@ -440,8 +440,8 @@ def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.am
     a DataLoader with ``loader_workers`` workers reads ``proc``'s share of each batch of it (so
     the batches do not depend on the workers: they draw nothing at random); the crops a step
     keeps are drawn here too (``kept_crops``), and so are the augmentations' values
-    (``repaint_draws``, ``colour_gains``, ``blur_draws``). With several processes every batch needs an
-    image for each (InputError otherwise)."""
+    (``repaint_draws``, ``colour_gains``, ``blur_draws``). With several processes every batch
+    needs an image for each (InputError otherwise)."""
     steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
     last = len(train_set) - (steps_per_epoch - 1) * config.batch_size
     if last < proc.world_size:
