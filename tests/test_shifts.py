@@ -53,7 +53,7 @@ def test_training_never_draws_a_held_out_value():
         assert not ((factors * middle >= low) & (factors * middle <= high)).any()
     lighting = S.LightingShift()
     assert max(min(c) for c in lighting.colours) < min(T.gnet_light_colour_min, 1 - T.demo_light_tint)
-    # GNet's relighting (gnet.train.colour_gains): the headlight times its brightness stays
+    # GNet's relighting (gnet.augment.colour_gains): the headlight times its brightness stays
     # inside the held-out gap; a colour balance keeps every channel far above the coloured lights'
     headlight = T.gnet_headlight_intensity
     middle = sum(headlight) / 2
