@@ -67,9 +67,18 @@ def clear_colours(candidates: torch.Tensor) -> torch.Tensor:
     return torch.where(clear.any(-1, keepdim=True), chosen, torch.full_like(chosen, 0.5))
 
 
+class PerImageDraws:
+    """A dataclass of an augmentation's random values for n images, each a tensor with a first
+    axis of n."""
+
+    def share(self, share):
+        """These draws' images that ``share`` (``Process.share``) keeps."""
+        return type(self)(*(share(getattr(self, f.name)) for f in dataclasses.fields(self)))
+
+
 @dataclasses.dataclass(frozen=True)
-class RepaintDraws:
-    """The random values of ``repaint`` for n images (tensors with a first axis of n)."""
+class RepaintDraws(PerImageDraws):
+    """The random values of ``repaint`` for n images."""
 
     used: torch.Tensor  # (n,) bool: repaint this image
     stripes: torch.Tensor  # (n,) bool: stripes, else blotches
@@ -78,10 +87,6 @@ class RepaintDraws:
     period: torch.Tensor  # (n,) stripe period (pixels of the network's resolution)
     phase: torch.Tensor  # (n,) stripe phase (rad)
     noise: torch.Tensor  # (n, 1, *BLOTCH_CELLS) the blotches' coarse noise
-
-    def share(self, share) -> RepaintDraws:
-        """These draws' images that ``share`` (``Process.share``) keeps."""
-        return RepaintDraws(*(share(getattr(self, f.name)) for f in dataclasses.fields(self)))
 
 
 def repaint_draws(count: int, generator: torch.Generator) -> RepaintDraws:
@@ -108,37 +113,35 @@ def repaint(images: torch.Tensor, seg_target: torch.Tensor, draws: RepaintDraws)
     background's shading: each pixel's brightness over the background's median, so shadows
     and the light's fall-off stay."""
     out = images.clone()
-    n, _, h, w = images.shape
+    chosen = torch.nonzero(draws.used).flatten()
+    d = draws.share(lambda t: t[chosen])  # the repainted images' draws, k of them
+    h, w = images.shape[-2:]
     yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32),
                             indexing="ij")
-    along = xx * torch.cos(draws.angle)[:, None, None] + yy * torch.sin(draws.angle)[:, None, None]  # (n, h, w)
-    wave = 2 * torch.pi * along / draws.period[:, None, None] + draws.phase[:, None, None]
+    along = xx * torch.cos(d.angle)[:, None, None] + yy * torch.sin(d.angle)[:, None, None]  # (k, h, w)
+    wave = 2 * torch.pi * along / d.period[:, None, None] + d.phase[:, None, None]
     stripes = torch.sigmoid(4 * torch.sin(wave))
-    blotches = torch.sigmoid(6 * torch.nn.functional.interpolate(draws.noise, size=(h, w), mode="bilinear",
+    blotches = torch.sigmoid(6 * torch.nn.functional.interpolate(d.noise, size=(h, w), mode="bilinear",
                                                                  align_corners=False)[:, 0])
-    mix = torch.where(draws.stripes[:, None, None], stripes, blotches)[:, None]  # (n, 1, h, w)
-    table = mix * draws.colours[:, 0, :, None, None] + (1 - mix) * draws.colours[:, 1, :, None, None]
-    for i in torch.nonzero(draws.used).flatten().tolist():
+    mix = torch.where(d.stripes[:, None, None], stripes, blotches)[:, None]  # (k, 1, h, w)
+    table = mix * d.colours[:, 0, :, None, None] + (1 - mix) * d.colours[:, 1, :, None, None]
+    for j, i in enumerate(chosen.tolist()):
         background = seg_target[i] == 0
         if not background.any():
             continue
         brightness = images[i, :3].mean(0)  # (h, w)
         shade = (brightness / brightness[background].median().clamp_min(1e-3)).clamp(0, 1.5)
-        out[i, :3] = torch.where(background, (table[i] * shade).clamp(0, 1), images[i, :3])
+        out[i, :3] = torch.where(background, (table[j] * shade).clamp(0, 1), images[i, :3])
     return out
 
 
 @dataclasses.dataclass(frozen=True)
-class BlurDraws:
-    """The random values of ``blur`` for n images (tensors with a first axis of n)."""
+class BlurDraws(PerImageDraws):
+    """The random values of ``blur`` for n images."""
 
     used: torch.Tensor  # (n,) bool: blur this image
     length: torch.Tensor  # (n,) the smear's length (pixels of the network's resolution)
     angle: torch.Tensor  # (n,) its direction (rad, image frame)
-
-    def share(self, share) -> BlurDraws:
-        """These draws' images that ``share`` (``Process.share``) keeps."""
-        return BlurDraws(*(share(getattr(self, f.name)) for f in dataclasses.fields(self)))
 
 
 def blur_draws(count: int, generator: torch.Generator) -> BlurDraws:
@@ -154,7 +157,7 @@ def line_kernels(length: torch.Tensor, angle: torch.Tensor, samples: int = 33) -
     """(n, K, K) kernels summing to 1, each a segment of ``length`` (n,) pixels through the centre
     at ``angle`` (n,) rad (x right, y down): ``samples`` points along it splatted bilinearly, so
     lengths need not be whole pixels; K = 2 ceil(max length / 2) + 1."""
-    half = math.ceil(float(length.max()) / 2) if len(length) else 0
+    half = math.ceil(float(length.max()) / 2)
     size = 2 * half + 1
     t = torch.linspace(-0.5, 0.5, samples)  # (m,) along the segment
     x = half + t * (length * torch.cos(angle))[:, None]  # (n, m) kernel columns
