@@ -5,6 +5,7 @@ never draws a held-out value, shifted sets are recorded and refused by training,
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 
@@ -21,7 +22,7 @@ from v2c_drake.gnet.augment import blur_draws, colour_gains, held_out_table_colo
 from v2c_drake.gnet.model import GNetConfig
 from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
 from v2c_drake.synth import demos, gnet_scenes
-from v2c_drake.synth.hand import skin_tone
+from v2c_drake.synth.hand import skin_tone, training_glove
 
 T = S.TRAINING
 DRAWS = 2000
@@ -77,7 +78,7 @@ def test_training_never_draws_a_held_out_value():
     noise = S.NoiseShift()
     assert noise.rgb_noise_sigma[0] > T.rgb_noise_sigma[1] and noise.band_dropout > T.depth_band_dropout
     assert noise.extra_holes[0] > T.depth_holes[1] and noise.depth_sigma_factor > 1
-    assert noise.motion_blur_px[0] > T.demo_motion_blur_px
+    assert noise.motion_blur_px[0] > T.demo_motion_blur_px[1]
     # GNet's smear (gnet.augment.blur), at the network's resolution, on a demonstration frame
     # GNet-RGB masks: frame pixels = network pixels x camera / network size / dataset_scale
     smear = blur_draws(DRAWS, torch.Generator().manual_seed(0)).length.max()
@@ -86,10 +87,13 @@ def test_training_never_draws_a_held_out_value():
     durations = rng.uniform(*T.demo_duration_s, DRAWS)
     for factor in S.SpeedShift().factors:
         assert not ((durations * factor >= T.demo_duration_s[0]) & (durations * factor <= T.demo_duration_s[1])).any()
-    # hand: every glove far from every training skin tone
+    # hand: every held-out glove far from every training skin tone and training glove
     skins = np.array([skin_tone(rng)[:3] for _ in range(DRAWS)])
+    training_gloves = np.array([training_glove(rng)[:3] for _ in range(DRAWS)])
     gloves = np.array(S.HandShift().colours)
     assert np.linalg.norm(skins[:, None] - gloves[None], axis=2).min() > 0.25
+    assert np.linalg.norm(training_gloves[:, None] - gloves[None], axis=2).min() >= T.glove_margin
+    assert np.ptp(training_gloves, axis=0).min() > 0.9  # any other colour: the gloves span the cube
 
 
 @pytest.fixture(scope="module")
@@ -154,13 +158,68 @@ def test_each_demo_shift_changes_what_it_names_and_nothing_else():
     for name, field in changed.items():
         spec = demos.sample_demo(0, 3, camera, (name,))
         for f in ("command", "placements", "moved", "target", "num_frames", "skin_rgba", "lights",
-                  "place_offset", "place_yaw", "hover"):
+                  "place_offset", "place_yaw", "hover", "table_seed", "blur"):
             a, b = getattr(spec, f), getattr(base, f)
             assert (a == b) == (f != field), (name, f)
         assert spec.shifts == (name,)
     both = demos.sample_demo(0, 3, camera, ("hand", "speed"))  # combined: each draws what it draws alone
     assert both.skin_rgba == demos.sample_demo(0, 3, camera, ("hand",)).skin_rgba
     assert both.num_frames == demos.sample_demo(0, 3, camera, ("speed",)).num_frames
+
+
+# wider demonstration ranges than the shipped set's, every look the generator can draw switched on
+WIDE = dataclasses.replace(T, demo_camera_jitter_m=0.06, demo_camera_jitter_deg=6.0,
+                           demo_light_intensity=(0.65, 1.5), demo_light_slope=1.0, demo_light_tint=0.3,
+                           glove_probability=0.3, demo_training_table_probability=0.6,
+                           demo_blur_probability=0.5)
+
+
+def _gloved(spec) -> bool:
+    """Whether a clip's hand is far from every training skin tone (a glove)."""
+    return np.linalg.norm(SKINS - spec.skin_rgba[:3], axis=1).min() > 0.1
+
+
+SKINS = np.array([skin_tone(np.random.default_rng(i))[:3] for i in range(DRAWS)])
+
+
+def test_the_shipped_demonstrations_draw_no_glove_training_table_or_blur():
+    camera = demos.demo_camera()
+    specs = [demos.sample_demo(0, i, camera) for i in range(100)]
+    assert not any(_gloved(s) or s.table_seed is not None or s.blur is not None for s in specs)
+
+
+def test_wider_demonstrations_draw_every_variation_inside_its_range_and_the_rest_unchanged(monkeypatch):
+    camera = demos.demo_camera()
+    shipped = [demos.sample_demo(0, i, camera) for i in range(400)]
+    monkeypatch.setattr(demos, "TRAINING", WIDE)
+    specs = [demos.sample_demo(0, i, camera) for i in range(400)]
+    assert [(s.command, s.placements, s.num_frames) for s in specs] == \
+        [(s.command, s.placements, s.num_frames) for s in shipped]  # the looks are drawn after the rest
+    assert 0.2 < np.mean([_gloved(s) for s in specs]) < 0.4  # glove_probability 0.3
+    assert 0.5 < np.mean([s.table_seed is not None for s in specs]) < 0.7  # 0.6
+    blurs = [s.blur for s in specs if s.blur is not None]
+    assert 0.4 < len(blurs) / len(specs) < 0.6  # 0.5
+    assert {length for length, _ in blurs} == set(range(WIDE.demo_motion_blur_px[0], WIDE.demo_motion_blur_px[1] + 1))
+    X_WB = camera.X_PB.GetDeterministicValue()
+    offsets = np.array([s.X_WC.translation() - X_WB.translation() for s in specs])
+    assert np.abs(offsets).max() <= WIDE.demo_camera_jitter_m and np.abs(offsets).max() > 0.8 * WIDE.demo_camera_jitter_m
+    slopes = np.array([np.abs(d[:2]) / -d[2] for s in specs for d, _, _ in s.lights])
+    assert slopes.max() <= WIDE.demo_light_slope and slopes.max() > 0.9 * WIDE.demo_light_slope
+    intensities = np.array([i for s in specs for _, i, _ in s.lights])
+    low, high = WIDE.demo_light_intensity
+    assert intensities.min() >= low and intensities.max() <= high and np.ptp(intensities) > 0.9 * (high - low)
+
+
+def test_demo_training_table_and_blur_change_the_pixels_not_the_masks():
+    camera = copy.deepcopy(demos.demo_camera())
+    camera.width = camera.height = 48
+    spec = demos.dataclasses.replace(demos.sample_demo(0, 3, camera), num_frames=4, table_seed=None, blur=None)
+    base = demos.render_demo(spec, camera)
+    for change in ({"table_seed": 5}, {"blur": (3, 30.0)}):
+        varied = demos.render_demo(demos.dataclasses.replace(spec, **change), camera)
+        assert np.array_equal(base.first_instances, varied.first_instances), change
+        assert np.array_equal(base.last_instances, varied.last_instances), change
+        assert not np.array_equal(base.frames, varied.frames), change
 
 
 def test_demo_renderer_shifts_change_the_pixels_not_the_masks():

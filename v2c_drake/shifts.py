@@ -83,20 +83,24 @@ class TrainingRanges:
     gnet_blur_probability: float = 0.5
     gnet_motion_blur_px: tuple[float, float] = (0.5, 4.0)
     # demonstration lights: 1-2 directional world lights of direction (u, v, -1) normalised with
-    # |u|, |v| <= demo_light_slope, each channel of the colour 1 - U(0, demo_light_tint)
+    # |u|, |v| <= demo_light_slope (so within 40 deg of vertical), each channel of the colour
+    # 1 - U(0, demo_light_tint)
     demo_light_intensity: tuple[float, float] = (0.8, 1.3)
     demo_lights: tuple[int, int] = (1, 2)
     demo_light_slope: float = 0.6
     demo_light_tint: float = 0.15
-    # GNet's table top: a palette colour times U(0.8, 1.15) per channel; textured with this
-    # probability by one of ``table_textures`` (synth.gnet_scenes.table_texture). The
-    # demonstration table is the station's (models/table/table.sdf), untextured.
+    # GNet's table top (synth.gnet_scenes.training_table_top): a palette colour times
+    # U(table_colour_factor) per channel; textured with this probability by one of
+    # ``table_textures`` (synth.gnet_scenes.table_texture). A demonstration is filmed on such a
+    # table top with probability demo_training_table_probability, else on the station's plain
+    # table (models/table/table.sdf); the shipped demonstration set draws only the station's
     table_palette: tuple[tuple[float, float, float], ...] = (
         (0.62, 0.45, 0.28), (0.75, 0.60, 0.42), (0.45, 0.30, 0.18), (0.85, 0.85, 0.82),
         (0.55, 0.55, 0.55), (0.30, 0.30, 0.32), (0.70, 0.68, 0.60), (0.25, 0.35, 0.45))
     table_colour_factor: tuple[float, float] = (0.8, 1.15)
     table_texture_probability: float = 0.6
     table_textures: tuple[str, ...] = ("noise", "wood", "tiles")
+    demo_training_table_probability: float = 0.0
     # GNet's depth: sigma(z) = a + b (z - 0.4 m)^2 (m), half the pixels of the discontinuity band
     # dropped, 0-5 elliptical holes; colour: gain 1 +- rgb_gain per channel, Gaussian noise
     depth_sigma_m: tuple[float, float] = (0.0012, 0.0019)
@@ -104,7 +108,11 @@ class TrainingRanges:
     depth_holes: tuple[int, int] = (0, 5)
     rgb_gain: float = 0.08
     rgb_noise_sigma: tuple[float, float] = (1.0, 4.0)  # grey levels
-    demo_motion_blur_px: int = 0  # demonstration frames are sharp
+    # demonstration frames: with probability demo_blur_probability the whole clip is smeared
+    # along one uniform direction over an integer length of demo_motion_blur_px pixels
+    # (shifts.line_blur); else sharp. The shipped demonstration set is sharp
+    demo_blur_probability: float = 0.0
+    demo_motion_blur_px: tuple[int, int] = (2, 3)
     # demonstration clips: duration (s) at a fixed frame rate, so the hand's speed scales with
     # its inverse; the scenario's own demonstrations (`v2c run`, the imitation trials) last
     # demo_scenario_duration_s
@@ -114,6 +122,11 @@ class TrainingRanges:
     skin_light: tuple[float, float, float] = (0.96, 0.80, 0.69)
     skin_dark: tuple[float, float, float] = (0.33, 0.20, 0.13)
     skin_jitter: float = 0.02
+    # gloves: with probability glove_probability the hand is a glove of a uniform colour at
+    # least glove_margin (Euclidean, RGB) from every held-out glove colour (synth.hand.training_glove);
+    # the shipped demonstration set has no gloves
+    glove_probability: float = 0.0
+    glove_margin: float = 0.3
 
 
 TRAINING = TrainingRanges()
@@ -355,10 +368,15 @@ def glove_colour(rng: np.random.Generator, shift: HandShift = HandShift()) -> np
 
 def motion_blur(frames: np.ndarray, rng: np.random.Generator, shift: NoiseShift = NoiseShift()) -> np.ndarray:
     """Frames (T, H, W, 3) uint8 blurred along one random direction over a held-out length."""
+    length = int(rng.integers(shift.motion_blur_px[0], shift.motion_blur_px[1] + 1))
+    return line_blur(frames, length, math.degrees(rng.uniform(0, math.pi)))
+
+
+def line_blur(frames: np.ndarray, length: int, angle: float) -> np.ndarray:
+    """Frames (T, H, W, 3) uint8 each averaged along a line of ``length`` pixels at ``angle``
+    degrees (counter-clockwise from the image's +x), as a camera moving during the exposure."""
     import cv2
 
-    length = int(rng.integers(shift.motion_blur_px[0], shift.motion_blur_px[1] + 1))
-    angle = math.degrees(rng.uniform(0, math.pi))
     kernel = np.zeros((length, length), np.float32)
     kernel[length // 2, :] = 1.0
     rotation = cv2.getRotationMatrix2D(((length - 1) / 2, (length - 1) / 2), angle, 1.0)

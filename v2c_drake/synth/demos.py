@@ -2,11 +2,13 @@
 
 Each clip is one seeded draw (``sample_demo(seed, index)``): 3-8 objects of the 17 categories
 (repeats allowed, so look-alikes abound) placed on the table by ``scenario.resolve_placements``,
-a command of the grammar, a skin tone, the demo camera's pose jittered by a few cm/deg, and
-random directional lights. ``render_demo`` builds the scene as a MultibodyPlant + SceneGraph
-without a robot (table and objects as ``synth.visual_sdf`` models with their round shapes as
-coarse meshes, the hand of ``synth.hand``; every body is free and posed per frame with
-``SetFreeBodyPose``, nothing is simulated) and renders it with ``QueryObject.RenderColorImage``
+a command of the grammar, a skin tone or a glove, the demo camera's pose jittered by a few
+cm/deg, random directional lights, the station's plain table or one of GNet's training table
+tops, and sharp frames or a slight motion blur. ``render_demo`` builds the scene as a
+MultibodyPlant + SceneGraph without a robot (table and objects as ``synth.visual_sdf`` models
+with their round shapes as coarse meshes, the hand of ``synth.hand``; every body is free and
+posed per frame with ``SetFreeBodyPose``, nothing is simulated) and renders it with
+``QueryObject.RenderColorImage``
 from the scenario's ``demo_camera`` at 15 fps, cropped to the central square.
 
 The demonstration: the hand enters, reaches the object, closes its fingers, carries it on an arc
@@ -28,13 +30,14 @@ and last frame (uint8; 0 = table, background or hand, i + 1 = the json's object 
 ``train.txt`` / ``val.txt`` / ``test.txt`` in the IIT-V2C format, a 60/10/30 split decided per
 clip from the seed and its index (``data.splits``).
 
-The ranges are ``shifts.TRAINING``'s. Held-out shifts (``shifts.SHIFTS`` that reach "caption";
-``generate_demos(shifts=...)``, recorded in each clip's json) draw from their own streams
+The ranges are ``shifts.TRAINING``'s (its demo_*, table_*, glove_* and skin_* fields). Held-out
+shifts (``shifts.SHIFTS`` that reach "caption"; ``generate_demos(shifts=...)``, recorded in each
+clip's json) draw from their own streams
 (``shifts.shift_rng(seed, name, 2, index)`` for the clip's draws, ``(..., 3, index)`` for the
 renderer's) after every nominal draw, and replace only what they name: ``demo_camera`` the
 camera pose (instead of the jitter), ``lighting`` the lights, ``speed`` the duration (so the
 frame count), ``hand`` the skin colour (a glove), ``table`` the table top (a held-out texture),
-``noise`` blurs every frame along one direction.
+``noise`` blurs every frame along one direction (instead of the clip's training blur).
 """
 
 from __future__ import annotations
@@ -66,9 +69,9 @@ from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (ObjectConfig, ObjectPlacement, PlacementRegion, Scenario,
                                 load_scenario, resolve_placements)
 from v2c_drake.shifts import (TRAINING, DemoCameraShift, check_same_shifts, check_shifts, glove_colour, held_out,
-                              intensity_factor, motion_blur, moved_camera, shift_streams, side_light)
-from v2c_drake.synth.gnet_scenes import add_table_top, held_out_table_texture
-from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone
+                              intensity_factor, line_blur, motion_blur, moved_camera, shift_streams, side_light)
+from v2c_drake.synth.gnet_scenes import add_table_top, held_out_table_texture, training_table_top
+from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone, training_glove
 from v2c_drake.synth.visual_sdf import TABLE, object_sdf, visual_sdf
 from v2c_drake.video import write_video
 
@@ -92,12 +95,16 @@ class DemoSpec:
     moved: str | None  # instance name of the moved object (None for wait)
     target: str | None  # instance name of the target
     num_frames: int
-    skin_rgba: tuple[float, ...]
+    skin_rgba: tuple[float, ...]  # the hand's colour: a skin tone or a glove
     X_WC: RigidTransform  # the jittered demo camera pose
     lights: tuple[tuple[tuple[float, ...], float, tuple[float, ...]], ...]  # (direction, intensity, rgb)
     place_offset: tuple[float, float]  # object's xy on the target, relative to its centre (m)
     place_yaw: float  # rotation of the object about z during the carry (rad)
     hover: tuple[float, float]  # a wait clip's hover point (m, world xy)
+    # GNet's training table top drawn from default_rng(table_seed) (gnet_scenes.training_table_top);
+    # None: the station's plain table
+    table_seed: int | None = None
+    blur: tuple[int, float] | None = None  # (length px, angle deg) of the clip's line_blur; None: sharp
     shifts: tuple[str, ...] = ()  # held-out shifts (v2c_drake.shifts); the renderer applies table, noise
 
     @property
@@ -181,6 +188,13 @@ def sample_demo(seed: int, index: int, camera: CameraConfig, shifts: tuple[str, 
         skin_rgba=tuple(skin_tone(rng)), X_WC=X_WB @ jitter, lights=tuple(lights),
         place_offset=tuple(rng.uniform(-reach, reach, 2)), place_yaw=float(rng.uniform(-0.6, 0.6)),
         hover=(float(rng.uniform(*REGION.x)), float(rng.uniform(*REGION.y))))
+    if rng.random() < t.glove_probability:
+        spec = dataclasses.replace(spec, skin_rgba=tuple(training_glove(rng)))
+    if rng.random() < t.demo_training_table_probability:
+        spec = dataclasses.replace(spec, table_seed=int(rng.integers(2**31)))
+    if rng.random() < t.demo_blur_probability:
+        low, high = t.demo_motion_blur_px
+        spec = dataclasses.replace(spec, blur=(int(rng.integers(low, high + 1)), float(rng.uniform(0.0, 180.0))))
     return shifted_spec(spec, shifts, duration, X_WB)
 
 
@@ -337,12 +351,16 @@ def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
         if "table" in renderer_shifts:
             texture = held_out_table_texture(renderer_shifts["table"])
             add_table_top(plant, texture.reshape(-1, 3).mean(axis=0) / 255.0, texture, pathlib.Path(folder))
+        elif spec.table_seed is not None:
+            add_table_top(plant, *training_table_top(np.random.default_rng(spec.table_seed)), pathlib.Path(folder))
         else:
             (table,) = parser.AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
             plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
         clip = _render_frames(spec, camera, builder, parser)
     if "noise" in renderer_shifts:
         clip.frames = motion_blur(clip.frames, renderer_shifts["noise"])
+    elif spec.blur is not None:
+        clip.frames = line_blur(clip.frames, *spec.blur)
     return clip
 
 

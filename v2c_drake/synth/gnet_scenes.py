@@ -156,6 +156,16 @@ def table_texture(rng: np.random.Generator, base: np.ndarray, size: int = 256) -
     return (img * 255).astype(np.uint8)
 
 
+def training_table_top(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:
+    """A table top of the training ranges: (colour, linear RGB in [0, 1]; texture, a
+    ``table_texture`` around it, or None for a plain top), for ``add_table_top``."""
+    t = TRAINING
+    base = np.array(t.table_palette[rng.integers(len(t.table_palette))]) * rng.uniform(*t.table_colour_factor, 3)
+    base = np.clip(base, 0.05, 0.95)
+    texture = table_texture(rng, base) if rng.random() < t.table_texture_probability else None
+    return base, texture
+
+
 def held_out_table_texture(rng: np.random.Generator, size: int = 256,
                            shift: TableShift = TableShift()) -> np.ndarray:
     """A table texture of a family training never draws (``TableShift.textures``), size x size x 3
@@ -275,10 +285,7 @@ class SceneBatch:
     def _add_table(self, plant, rng: np.random.Generator, table: np.random.Generator | None) -> None:
         """The table top: ``TRAINING``'s colour and texture, or (``table``: the held-out stream,
         drawn after the nominal draws) a held-out texture."""
-        t = TRAINING
-        base = np.array(t.table_palette[rng.integers(len(t.table_palette))]) * rng.uniform(*t.table_colour_factor, 3)
-        base = np.clip(base, 0.05, 0.95)
-        texture = table_texture(rng, base) if rng.random() < t.table_texture_probability else None
+        base, texture = training_table_top(rng)
         if table is not None:
             texture = held_out_table_texture(table)
         add_table_top(plant, base, texture, pathlib.Path(self._tmp.name))

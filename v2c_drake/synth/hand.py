@@ -25,7 +25,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import RigidBody, SpatialInertia
 
-from v2c_drake.shifts import TRAINING
+from v2c_drake.shifts import TRAINING, HandShift
 from v2c_drake.synth.visual_sdf import COARSE_CYLINDER
 
 
@@ -124,3 +124,13 @@ def skin_tone(rng: np.random.Generator) -> np.ndarray:
     t = rng.uniform()
     rgb = (1 - t) * light + t * dark + rng.normal(0, TRAINING.skin_jitter, 3)
     return np.array([*np.clip(rgb, 0, 1), 1.0])
+
+
+def training_glove(rng: np.random.Generator, shift: HandShift = HandShift()) -> np.ndarray:
+    """A glove of the training ranges, RGBA in [0, 1]: a uniform colour at least
+    ``TRAINING.glove_margin`` (Euclidean, RGB) from every held-out glove colour of ``shift``."""
+    held_out = np.array(shift.colours)
+    while True:
+        rgb = rng.uniform(0, 1, 3)
+        if np.linalg.norm(held_out - rgb, axis=1).min() >= TRAINING.glove_margin:
+            return np.array([*rgb, 1.0])
