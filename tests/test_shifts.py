@@ -174,12 +174,12 @@ WIDE = dataclasses.replace(T, demo_camera_jitter_m=0.06, demo_camera_jitter_deg=
                            demo_blur_probability=0.5)
 
 
+SKINS = np.array([skin_tone(np.random.default_rng(i))[:3] for i in range(DRAWS)])
+
+
 def _gloved(spec) -> bool:
     """Whether a clip's hand is far from every training skin tone (a glove)."""
     return np.linalg.norm(SKINS - spec.skin_rgba[:3], axis=1).min() > 0.1
-
-
-SKINS = np.array([skin_tone(np.random.default_rng(i))[:3] for i in range(DRAWS)])
 
 
 def test_the_shipped_demonstrations_draw_no_glove_training_table_or_blur():

@@ -2,14 +2,14 @@
 
 Each clip is one seeded draw (``sample_demo(seed, index)``): 3-8 objects of the 17 categories
 (repeats allowed, so look-alikes abound) placed on the table by ``scenario.resolve_placements``,
-a command of the grammar, a skin tone or a glove, the demo camera's pose jittered by a few
-cm/deg, random directional lights, the station's plain table or one of GNet's training table
-tops, and sharp frames or a slight motion blur. ``render_demo`` builds the scene as a
-MultibodyPlant + SceneGraph without a robot (table and objects as ``synth.visual_sdf`` models
-with their round shapes as coarse meshes, the hand of ``synth.hand``; every body is free and
-posed per frame with ``SetFreeBodyPose``, nothing is simulated) and renders it with
-``QueryObject.RenderColorImage``
-from the scenario's ``demo_camera`` at 15 fps, cropped to the central square.
+a command of the grammar, a skin tone, the demo camera's pose jittered by a few cm/deg, random
+directional lights, and, where ``TRAINING`` gives them a probability (the shipped set's is 0),
+a glove, one of GNet's training table tops, a slight motion blur. ``render_demo`` builds the
+scene as a MultibodyPlant + SceneGraph without a robot (table and objects as ``synth.visual_sdf``
+models with their round shapes as coarse meshes, the hand of ``synth.hand``; every body is free
+and posed per frame with ``SetFreeBodyPose``, nothing is simulated) and renders it with
+``QueryObject.RenderColorImage`` from the scenario's ``demo_camera`` at 15 fps, cropped to the
+central square.
 
 The demonstration: the hand enters, reaches the object, closes its fingers, carries it on an arc
 to the target (on top of a block, on a plate, inside a cup), opens, and withdraws. About 5% of
@@ -32,12 +32,12 @@ clip from the seed and its index (``data.splits``).
 
 The ranges are ``shifts.TRAINING``'s (its demo_*, table_*, glove_* and skin_* fields). Held-out
 shifts (``shifts.SHIFTS`` that reach "caption"; ``generate_demos(shifts=...)``, recorded in each
-clip's json) draw from their own streams
-(``shifts.shift_rng(seed, name, 2, index)`` for the clip's draws, ``(..., 3, index)`` for the
-renderer's) after every nominal draw, and replace only what they name: ``demo_camera`` the
-camera pose (instead of the jitter), ``lighting`` the lights, ``speed`` the duration (so the
-frame count), ``hand`` the skin colour (a glove), ``table`` the table top (a held-out texture),
-``noise`` blurs every frame along one direction (instead of the clip's training blur).
+clip's json) draw from their own streams (``shifts.shift_rng(seed, name, 2, index)`` for the
+clip's draws, ``(..., 3, index)`` for the renderer's) after every nominal draw, and replace only
+what they name: ``demo_camera`` the camera pose (instead of the jitter), ``lighting`` the
+lights, ``speed`` the duration (so the frame count), ``hand`` the skin colour (a glove),
+``table`` the table top (a held-out texture), ``noise`` blurs every frame along one direction
+(instead of the clip's training blur).
 """
 
 from __future__ import annotations
