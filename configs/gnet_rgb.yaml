@@ -3,9 +3,9 @@
 # runs it again; a flag on the command line overrides the value here. These values are the
 # defaults of `v2c train gnet --input rgb`.
 
-# The data set it was trained on; the first 2,000 images of the 5,160-image set
-# (`--images 5160 --seed 0`) are the same, which `images: 2000` below picks.
-data: v2c data gnet --out data/gnet --images 2000 --seed 0
+# The data set it assumes: trained on its train split, validated on its val split; the test
+# split is read only by the evaluations.
+data: v2c data gnet --out data/gnet --images 5160 --seed 0
 
 model:
   input: rgb
@@ -20,8 +20,13 @@ train:
   optimizer: {name: adam, lr: 2.0e-3, weight_decay: 1.0e-4}  # AdamW; the paper's SGD: `--optimizer sgd`
   schedule: {shape: cosine, per: step, warmup: 20}
   max_crops: 24
-  val_images: 24
+  val_images: 100
   seed: 0
+  colour_augment: true  # relit by shifts.TRAINING's gnet_brightness and gnet_colour_balance
+  # CNet's masker sees demonstrations on other tables and smeared by motion: half the images'
+  # backgrounds repainted (gnet_repaint_*), half smeared (gnet_blur_probability, gnet_motion_blur_px)
+  table_augment: true
+  blur_augment: true
   classifier:  # the classifier alone on crops of the SegNet's own clusters
     optimizer: {name: adam, lr: 1.0e-3, weight_decay: 1.0e-4}
     schedule: {shape: cosine, per: step, warmup: 0}
@@ -31,7 +36,7 @@ train:
 init: null  # random weights
 
 stages:
-  # 5 joint epochs (31 min), then the classifier stage, resumed from their checkpoint (15 min)
+  # 5 joint epochs on the 3,081 training images (19 min), then the classifier stage (16 min)
   - name: train
-    images: 2000
+    images: null
     runs: [{epochs: 5, classifier_epochs: 4}]

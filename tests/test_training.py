@@ -33,11 +33,13 @@ def test_the_defaults_are_the_shipped_recipes(name, schema, default):
     assert load_recipe(CONFIGS_DIR / f"{name}.yaml", schema) == default
 
 
-def test_gnet_rgb_recipe_is_the_rgbd_one_on_rgb_and_the_smaller_set():
+def test_gnet_rgb_recipe_is_the_rgbd_one_on_rgb_widened_for_the_demonstrations():
     rgb, rgbd = load_recipe(CONFIGS_DIR / "gnet_rgb.yaml", GNetRecipe), GNetRecipe()
     assert rgb.model == override(rgbd, input="rgb").model
-    assert (rgb.train.optimizer, rgb.train.schedule) == (rgbd.train.optimizer, rgbd.train.schedule)
-    assert [(s.name, s.images, s.runs) for s in rgb.stages] == [("train", 2000, (Run(5, 4),))]
+    assert rgb.data == rgbd.data and rgb.init is None
+    # GNet-RGB masks the demonstrations for CNet: it is also shown other table tops and smears
+    assert rgb.train == dataclasses.replace(rgbd.train, table_augment=True, blur_augment=True)
+    assert [(s.name, s.images, s.runs) for s in rgb.stages] == [("train", None, (Run(5, 4),))]
     assert [(s.name, s.images, s.runs) for s in rgbd.stages] == [("train", None, (Run(10, 4),)),
                                                                  ("fine_tune", None, (Run(8, 4),))]
 
@@ -45,6 +47,11 @@ def test_gnet_rgb_recipe_is_the_rgbd_one_on_rgb_and_the_smaller_set():
 @pytest.mark.parametrize("name, schema", [("gnet_rgbd", GNetRecipe), ("gnet_rgb", GNetRecipe)])
 def test_shipped_gnet_weights_are_the_recipes_networks(name, schema):
     assert GNet.load(SHIPPED_WEIGHTS[name]).config == load_recipe(CONFIGS_DIR / f"{name}.yaml", schema).model
+
+
+def test_shipped_gnet_rgb_was_made_by_its_recipe():
+    saved = torch.load(SHIPPED_WEIGHTS["gnet_rgb"], weights_only=True)
+    assert saved["recipe"] == recipe_dict(load_recipe(CONFIGS_DIR / "gnet_rgb.yaml", GNetRecipe))
 
 
 @pytest.mark.parametrize("name", ["cnet", "v2c"])
