@@ -242,16 +242,18 @@ SHIFTS: dict[str, Shift] = {s.name: s for s in (
     Shift("camera", CameraShift(), "each axis +-3 cm, each angle +-3 deg", ("gnet", "grasp", "imitation")),
     Shift("demo_camera", DemoCameraShift(), "each axis +-3 cm, each angle +-2 deg", ("caption", "imitation")),
     Shift("lighting", LightingShift(), "headlight 0.8-1.2 and 0-2 world lights 0.2-0.7 of near-white "
-          "colour, GNet-RGBD's images relit x0.77-1.23, each channel +-10% (GNet); 1-2 lights 0.8-1.3 "
+          "colour, both GNets' images relit x0.77-1.23, each channel +-10% (GNet); 1-2 lights 0.8-1.3 "
           "within 40 deg of vertical (demonstrations)", FIGURES),
-    Shift("table", TableShift(), "plain, noise, wood grain or tiles in the wood/grey/blue palette "
-          "(GNet); the station's plain table (demonstrations)", ("gnet", "caption")),
+    Shift("table", TableShift(), "plain, noise, wood grain or tiles in the wood/grey/blue palette, "
+          "and GNet-RGB's images half repainted with stripes or blotches (GNet); the station's plain "
+          "table (demonstrations)", ("gnet", "caption")),
     Shift("scale", ScaleShift(), "0.9-1.1 per object", ("gnet",)),
     Shift("clutter", ClutterShift(), "3-10 objects, half first tried touching a neighbour (GNet); 3 "
           "(grasp trials); 4-5 (imitation)",
           ("gnet", "grasp", "imitation")),
     Shift("noise", NoiseShift(), "depth sigma 1.2 mm + 1.9 mm/m^2 (z - 0.4 m)^2, half the edge band "
-          "and 0-5 holes; colour noise 1-4 grey levels; sharp demonstrations", ("gnet", "caption", "imitation")),
+          "and 0-5 holes; colour noise 1-4 grey levels, GNet-RGB's images half smeared 0.5-4 px; sharp "
+          "demonstrations", ("gnet", "caption", "imitation")),
     Shift("speed", SpeedShift(), "demonstrations of 3-6 s (4.5 s in the imitation trials)", ("caption", "imitation")),
     Shift("hand", HandShift(), "skin tones from light to dark", ("caption", "imitation")),
 )}
