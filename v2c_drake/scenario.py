@@ -126,8 +126,8 @@ class OracleCaption:
 class CNetCaption:
     """CNet, the paper's captioning network: frame features fused with the video difference map
     (``weights`` a CNet checkpoint, found as ``GNetGrasps.weights`` is; ``encoder`` the frame
-    encoder and ``masker_weights`` the GNet-RGB whose masks cut the VDM views, both the ones the
-    checkpoint was trained with; ``device`` where the encoder and the model run, as
+    encoder the checkpoint was trained with; ``masker_weights`` the GNet-RGB whose masks cut the
+    VDM views, by default the shipped one; ``device`` where the encoder and the model run, as
     ``GNetGrasps.device``)."""
 
     weights: str = str(SHIPPED_WEIGHTS["cnet"])

@@ -42,7 +42,7 @@ CAPTIONERS = {"cnet": CNetCaption, "v2c": V2CCaption}  # the learned ones
 @dataclasses.dataclass(frozen=True)
 class CaptionWeights:
     """The weight files of a learned captioner (None: the shipped ones): the caption model, the
-    frame encoder and the GNet-RGB masker it was trained with."""
+    frame encoder it was trained with and the GNet-RGB whose masks cut its VDM views."""
 
     model: str | None = None
     encoder: str | None = None
