@@ -36,7 +36,7 @@ train:
 init: null  # random weights
 
 stages:
-  # 5 joint epochs on the 3,081 training images (19 min), then the classifier stage (16 min)
+  # 5 joint epochs on the 3,081 training images (19 min), then the classifier stage (17 min)
   - name: train
     images: null
     runs: [{epochs: 5, classifier_epochs: 4}]
