@@ -72,6 +72,50 @@ def test_killed_generator_leaves_no_orphan_and_no_partial_file(command, tmp_path
     assert leftovers == []
 
 
+# A worker forked afresh each run: set up as the pool's workers are, with a second thread (as
+# torch's and the renderer's make), writing one file over and over until its SIGTERM. Prints how
+# many runs left a temporary file behind.
+_STOPPED_WRITERS = r"""
+import os, pathlib, random, signal, sys, threading, time
+from v2c_drake import io, parallel
+
+out, runs = pathlib.Path(sys.argv[1]), int(sys.argv[2])
+random.seed(0)
+left = 0
+for run in range(runs):
+    ready, go = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            parallel._start_worker(os.getppid())
+            threading.Thread(target=lambda: [time.sleep(0.001) for _ in iter(int, 1)], daemon=True).start()
+            os.write(go, b"1")
+            while True:
+                io.write_bytes_atomic(out / "000002_rgb.png", b"pixels")
+        finally:
+            os._exit(0)
+    os.read(ready, 1)
+    os.close(ready), os.close(go)
+    time.sleep(random.uniform(0, 0.004))
+    os.kill(pid, signal.SIGTERM)
+    os.waitpid(pid, 0)
+    leftovers = [p for p in out.iterdir() if ".tmp" in p.name]
+    left += bool(leftovers)
+    for p in leftovers:
+        p.unlink()
+print(left)
+"""
+
+
+def test_a_stopped_worker_leaves_no_temporary_file_wherever_the_stop_lands(tmp_path):
+    # A stop lands between two bytecodes, anywhere in a write: 300 runs (~5 s) land a few times in
+    # the narrow places no ``finally`` covers (before the cleanup is entered, inside it), where
+    # only the record of unfinished files (``io.remove_unfinished``) finds the file.
+    runs = subprocess.run([sys.executable, "-c", _STOPPED_WRITERS, str(tmp_path), "300"],
+                          capture_output=True, text=True, timeout=120, check=True)
+    assert runs.stdout.split() == ["0"]
+
+
 def test_ctrl_c_is_one_line_and_stops_the_workers(tmp_path):
     job, workers = _start(["data", "gnet", "--images", "2000", "--out", "out", "--seed", "0"], tmp_path)
     os.killpg(job.pid, signal.SIGINT)  # what a terminal sends to the job's process group

@@ -5,11 +5,10 @@ from __future__ import annotations
 import contextlib
 import os
 import pathlib
-import signal
-import tempfile
+import secrets
 from collections.abc import Iterator, Mapping
 
-_STOPS = {signal.SIGTERM, signal.SIGINT}  # the signals that stop a job (``parallel``, Ctrl-C)
+_UNFINISHED: set[pathlib.Path] = set()  # this process's temporary files of writes in progress
 
 
 @contextlib.contextmanager
@@ -21,24 +20,27 @@ def atomic_path(path: str | os.PathLike) -> Iterator[pathlib.Path]:
     """
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    # A stop (SIGTERM, SIGINT: an exception raised between two bytecodes) after the file is made
-    # but before the ``try`` that removes it would leave it behind: they wait until it is entered.
-    held = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
+    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(8)}.tmp{path.suffix}")
+    # A stop (SIGTERM in a worker, Ctrl-C: an exception raised between any two bytecodes, as a
+    # signal mask cannot hold off in a process with more than one thread) may land before the
+    # ``try`` or inside the ``finally``: the name is recorded before the file exists, so that
+    # ``remove_unfinished`` finds it wherever the stop lands.
+    _UNFINISHED.add(tmp)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-        tmp_path = pathlib.Path(tmp)
-        try:
-            signal.pthread_sigmask(signal.SIG_SETMASK, held)
-            os.close(fd)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; give it a normal file's mode
-            yield tmp_path
-            os.replace(tmp_path, path)
-        finally:
-            tmp_path.unlink(missing_ok=True)
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))  # a normal file's mode (umask)
+        yield tmp
+        os.replace(tmp, path)
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        tmp.unlink(missing_ok=True)
+        _UNFINISHED.discard(tmp)
+
+
+def remove_unfinished() -> None:
+    """Removes the temporary files of this process's writes in progress (``atomic_path``): what a
+    job that is being stopped calls before it unwinds (``parallel``'s SIGTERM handler, the CLI's
+    Ctrl-C)."""
+    for tmp in list(_UNFINISHED):
+        tmp.unlink(missing_ok=True)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

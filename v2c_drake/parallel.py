@@ -17,8 +17,8 @@ from 1.84 to 1.97 clips/s with it.
 
 Workers die with their parent: each asks the kernel for SIGTERM when the process that started it
 ends (``PR_SET_PDEATHSIG``), so a killed `v2c data ...` leaves no orphan rendering on. SIGTERM
-ends a worker through ``SystemExit``, so a file it was writing is removed, not left half-written
-(``io.atomic_path``), and silences its stderr. Workers ignore SIGINT: a Ctrl-C reaches the parent, which stops them and
+removes the temporary file of a write in progress (``io.remove_unfinished``: nothing is left
+half-written), silences the worker's stderr and ends it through ``SystemExit``. Workers ignore SIGINT: a Ctrl-C reaches the parent, which stops them and
 prints one line (the CLI), instead of every worker printing its own traceback.
 """
 
@@ -33,6 +33,7 @@ import signal
 import sys
 from collections.abc import Callable, Iterator
 
+from v2c_drake import io
 from v2c_drake.errors import InputError
 
 
@@ -89,10 +90,12 @@ PR_SET_PDEATHSIG = 1  # prctl(2): the signal this process gets when its parent e
 
 
 def _exit_on_sigterm(signum, frame) -> None:
-    """End a worker that its parent stops: SystemExit unwinds it, so ``finally`` blocks remove
-    temporary files. The worker's stderr goes to /dev/null first: a worker stopped in the middle
-    of an import (pydrake wraps the SystemExit in an ImportError, which multiprocessing prints)
-    has nothing to tell the user, whose one line comes from the parent."""
+    """End a worker that its parent stops: its unfinished files are removed (``io.atomic_path``
+    records them: the SystemExit that unwinds the worker may land where no ``finally`` removes
+    them). The worker's stderr goes to /dev/null first: a worker stopped in the middle of an
+    import (pydrake wraps the SystemExit in an ImportError, which multiprocessing prints) has
+    nothing to tell the user, whose one line comes from the parent."""
+    io.remove_unfinished()
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, sys.stderr.fileno())
     os.close(devnull)

@@ -17,6 +17,7 @@ from v2c_drake.apps import (caption_commands, data_commands, detector_commands, 
 from v2c_drake.apps.arguments import (OneLineParser, add_device_argument, device, output_file, output_folder,
                                       positive_seconds)
 from v2c_drake.errors import InputError
+from v2c_drake.io import remove_unfinished
 
 
 def _simulate(args: argparse.Namespace) -> None:
@@ -197,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"v2c {args.command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        remove_unfinished()  # a Ctrl-C inside a write's cleanup skips it (io.atomic_path)
         print(f"v2c {args.command}: interrupted", file=sys.stderr)
         return 130
     return status or 0  # a command may return its own status (`data verify`: 1 for problems)
