@@ -9,9 +9,10 @@ import torch.nn.functional as F
 
 from v2c_drake.commands import EOC_ID, PAD_ID, VOCABULARY, decode, encode
 from v2c_drake.cnet.encoder import EncoderConfig, FeatureExtractor, FrameEncoder, frames_to_tensor
-from v2c_drake.cnet.model import CaptionConfig, CNet, model_config, uniform_frame_indices
+from v2c_drake.cnet.model import CaptionConfig, CNet, model_config, uniform_frame_indices, with_backbone
 from v2c_drake.cnet.vdm import VIEW_FRACTION, vdm_views, video_difference_map
 from v2c_drake.errors import InputError
+from v2c_drake.gnet.colour_mask import colour_mask
 
 torch.set_num_threads(1)
 
@@ -44,8 +45,16 @@ def test_shapes(use_vdm):
 
 def test_model_config_names():
     assert model_config("cnet").use_vdm and not model_config("v2c").use_vdm
-    with pytest.raises(InputError, match="cnet or v2c"):
+    # CNet-map reads F(V) of the paper's whole VDM: one backbone feature, not the two views'
+    views, whole = model_config("cnet"), model_config("cnet_map")
+    assert (views.vdm_input, views.vdm_feature_dim) == ("views", 1024)
+    assert whole.use_vdm and (whole.vdm_input, whole.vdm_feature_dim) == ("map", 512)
+    assert with_backbone(whole, "vgg16").vdm_feature_dim == 4096
+    assert with_backbone(views, "vgg16").vdm_feature_dim == 8192
+    with pytest.raises(InputError, match="expected cnet, cnet_map, v2c"):
         model_config("s2vt")
+    with pytest.raises(ValueError, match="vdm_input 'mask'"):
+        CaptionConfig(vdm_input="mask")
 
 
 def test_uniform_frame_indices():
@@ -155,7 +164,7 @@ def test_save_load_round_trip(trained, tmp_path):
 
 
 def test_missing_and_corrupt_checkpoints(tmp_path):
-    with pytest.raises(InputError, match="v2c train cnet --data DIR --model cnet\\|v2c --out FILE"):
+    with pytest.raises(InputError, match="v2c train cnet --data DIR --model cnet\\|cnet_map\\|v2c --out FILE"):
         CNet.load(tmp_path / "none.pt")
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"not a checkpoint")
@@ -232,7 +241,11 @@ def test_vdm_views_show_the_moved_object_and_its_target():
     # red (12 px) is stacked onto blue (16 px); green stays
     first, first_mask = _frame_and_mask([(red, (10, 10), 12), (blue, (60, 100), 16), (green, (90, 20), 12)])
     last, last_mask = _frame_and_mask([(blue, (60, 100), 16), (red, (62, 102), 12), (green, (90, 20), 12)])
-    views = vdm_views(first, last, first_mask, last_mask)
+    vdm, views = vdm_views(first, last, first_mask, last_mask)
+    # the VDM: what changed between the colour masks, where it was and where it is now
+    np.testing.assert_array_equal(vdm, video_difference_map(colour_mask(first, first_mask),
+                                                            colour_mask(last, last_mask)))
+    assert vdm[10:22, 10:22].any() and vdm[62:74, 102:114].any() and not vdm[90:102, 20:32].any()
     side = round(VIEW_FRACTION * 120)
     assert views.shape == (2, side, side, 3) and views.dtype == np.uint8
     moved, target = views
@@ -256,7 +269,7 @@ def test_vdm_views_ignore_changes_along_a_static_outline():
     ring[60:110, 20:70] = True
     ring[61:109, 21:69] = False  # the plate's outermost pixel row, inside its mask
     last[ring] = (70, 190, 90)
-    moved, target = vdm_views(first, last, first_mask, last_mask)
+    _, (moved, target) = vdm_views(first, last, first_mask, last_mask)
     shown = lambda view, colour: int(np.all(view == colour, axis=2).sum())
     assert shown(moved, red) == 12 * 12
     assert shown(target, blue) == 16 * 16 and shown(target, plate) == 0
@@ -264,7 +277,8 @@ def test_vdm_views_ignore_changes_along_a_static_outline():
 
 def test_vdm_views_of_a_wait_clip_are_black():
     first, mask = _frame_and_mask([((217, 26, 26), (10, 10), 12), ((26, 77, 230), (60, 100), 16)])
-    assert not vdm_views(first, first.copy(), mask, mask).any()
+    vdm, views = vdm_views(first, first.copy(), mask, mask)
+    assert not vdm.any() and not views.any()
     with pytest.raises(ValueError):
         vdm_views(first, first, mask, mask[:10])
 

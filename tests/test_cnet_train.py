@@ -12,7 +12,7 @@ import torch
 from v2c_drake.apps.cli import main
 from v2c_drake.cnet import features, train
 from v2c_drake.cnet.encoder import FrameEncoder
-from v2c_drake.cnet.model import CNet
+from v2c_drake.cnet.model import CNet, with_model
 from v2c_drake.paths import CONFIGS_DIR
 from v2c_drake.synth.demos import generate_demos
 from v2c_drake.training import OptimizerConfig, checkpoint_path, recipe_sha256
@@ -39,7 +39,7 @@ def tiny(tmp_path_factory):
 def caption_recipe(encoder, epochs: int, model: str = "cnet") -> train.CaptionRecipe:
     recipe = train.CaptionRecipe(encoder=str(encoder), masker="ground_truth", epochs=epochs,
                                  optimizer=OptimizerConfig("adam", lr=3e-3, weight_decay=0.01))
-    return dataclasses.replace(recipe, model=dataclasses.replace(recipe.model, use_vdm=model == "cnet"))
+    return dataclasses.replace(recipe, model=with_model(recipe.model, model))
 
 
 def kill_after_first_checkpoint(monkeypatch):
@@ -98,6 +98,20 @@ def test_train_cnet_reads_the_recipe_and_flags_override_it(tiny, capsys):
     saved = torch.load(root / "v2c.pt", weights_only=True)
     assert not saved["config"]["use_vdm"] and saved["recipe"]["model"]["use_vdm"] is False
     assert (saved["recipe"]["epochs"], saved["recipe"]["masker"], saved["recipe"]["grad_clip"]) == (1, "ground_truth", 5.0)
+
+
+def test_cnet_map_trains_on_the_whole_vdm_and_is_evaluated_as_cnet_map(tiny, capsys):
+    data, encoder, root = tiny
+    out = root / "cnet_map.pt"
+    assert main(["train", "cnet", "--model", "cnet_map", "--data", str(data), "--out", str(out),
+                 "--encoder", str(encoder), "--masker", "ground_truth", "--epochs", "1"]) == 0
+    assert "cnet_map: 2 training clips, 1 epochs" in capsys.readouterr().out
+    config = CNet.load(out).config
+    assert config.use_vdm and (config.vdm_input, config.vdm_feature_dim) == ("map", 512)
+    assert main(["eval", "caption", "--data", str(data), "--split", "all", "--cnet-weights", str(out),
+                 "--v2c-weights", str(out), "--encoder", str(encoder), "--masker", "ground_truth"]) == 0
+    header = capsys.readouterr().out.splitlines()[1].split()
+    assert header[:2] == ["CNet-map", "CNet-map"]
 
 
 def test_device_cpu_and_auto_train_the_same_weights(tiny, tmp_path, capsys):

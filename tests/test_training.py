@@ -28,6 +28,7 @@ from v2c_drake.training import (OptimizerConfig, Schedule, ScheduleConfig, load_
     ("frame_encoder", EncoderRecipe, EncoderRecipe()),
     ("cnet", CaptionRecipe, CaptionRecipe()),
     ("v2c", CaptionRecipe, CaptionRecipe(model=model_config("v2c"))),
+    ("cnet_map", CaptionRecipe, CaptionRecipe(model=model_config("cnet_map"))),
 ])
 def test_the_defaults_are_the_shipped_recipes(name, schema, default):
     assert load_recipe(CONFIGS_DIR / f"{name}.yaml", schema) == default

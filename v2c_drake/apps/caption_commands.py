@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 
 from v2c_drake.apps.arguments import (add_device_argument, output_file, output_folder, positive_int, seed,
@@ -14,6 +13,7 @@ from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS, resolve
 
 DEFAULT_ENCODER = str(SHIPPED_WEIGHTS["frame_encoder"])
 BACKBONE_NAMES = ("ours", "vgg16", "inception_v3")  # cnet.backbones.BACKBONES (which imports torch)
+MODEL_NAMES = ("cnet", "cnet_map", "v2c")  # cnet.model.MODELS
 
 
 def _demos(args: argparse.Namespace) -> None:
@@ -45,7 +45,7 @@ def _train_encoder(args: argparse.Namespace) -> None:
 
 
 def _train_cnet(args: argparse.Namespace) -> None:
-    from v2c_drake.cnet.model import with_backbone
+    from v2c_drake.cnet.model import with_backbone, with_model
     from v2c_drake.cnet.train import CaptionRecipe, train_caption_model
     from v2c_drake.shifts import refuse_shifted
     from v2c_drake.training import is_main_process, load_recipe, with_flags
@@ -53,7 +53,7 @@ def _train_cnet(args: argparse.Namespace) -> None:
     refuse_shifted(args.data)
     config = resolve(args.config) if args.config else CONFIGS_DIR / f"{args.model or 'cnet'}.yaml"
     recipe = load_recipe(config, CaptionRecipe)
-    model = recipe.model if args.model is None else dataclasses.replace(recipe.model, use_vdm=args.model == "cnet")
+    model = recipe.model if args.model is None else with_model(recipe.model, args.model)
     if args.backbone is not None:
         model = with_backbone(model, args.backbone)
     recipe = with_flags(recipe, model=model, epochs=args.epochs, seed=args.seed, encoder=args.encoder,
@@ -139,7 +139,8 @@ def add_commands(data, train, evaluate, commands) -> None:
     cnet.add_argument("--config", help="recipe file (default: configs/<model>.yaml, the shipped "
                                        "network's); the flags below override its values")
     cnet.add_argument("--data", required=True, help="data set folder (v2c data demos)")
-    cnet.add_argument("--model", choices=("cnet", "v2c"), help="cnet (default) or v2c: with the VDM or without")
+    cnet.add_argument("--model", choices=MODEL_NAMES, help="cnet (default; the VDM views), cnet_map (the paper's "
+                      "whole VDM) or v2c (no VDM); default recipe configs/<model>.yaml")
     cnet.add_argument("--out", type=output_file(".pt"),
                       help="weights file (default out/<model>.pt; checkpoint: OUT.ckpt)")
     cnet.add_argument("--epochs", type=positive_int)

@@ -13,14 +13,15 @@ import pathlib
 import torch
 
 from v2c_drake.cnet.backbones import check_backbone_weights
-from v2c_drake.cnet.features import extract_features
+from v2c_drake.cnet.features import extract_features, vdm_features
 from v2c_drake.cnet.inference import predict
 from v2c_drake.cnet.metrics import SCORE_NAMES, caption_scores, command_accuracy
-from v2c_drake.cnet.model import CNet
+from v2c_drake.cnet.model import CNet, model_name
 from v2c_drake.data.demo_clips import load_split
 from v2c_drake.paths import SHIPPED_WEIGHTS
 
 PAPER = {"cnet": (0.510, 0.465, 0.775, 4.676), "v2c": (0.136, 0.365, 0.593, 1.437)}
+MODEL_LABELS = {"cnet": "CNet", "cnet_map": "CNet-map", "v2c": "V2C"}  # model.MODELS' names in tables
 
 
 def evaluate_captions(data: str | pathlib.Path, split: str = "test",
@@ -30,8 +31,9 @@ def evaluate_captions(data: str | pathlib.Path, split: str = "test",
                       masker: str = "gnet", progress: bool = True, device: str | torch.device = "cpu",
                       backbone_weights: str | pathlib.Path | None = None,
                       masker_weights: str | pathlib.Path | None = None) -> dict:
-    """{"cnet": {...}, "v2c": {...}, "clips": N, "split", "masker"}: per model the caption
-    scores, ``exact``, per-slot accuracies and ``parsed``; the backbone each model reads (the
+    """{"cnet": {...}, "v2c": {...}, "clips": N, "split", "masker"}: per model its ``model``
+    name (``model.MODELS``: ``cnet_weights`` may hold CNet-map), the caption scores, ``exact``,
+    per-slot accuracies and ``parsed``; the backbone each model reads (the
     frame encoder ``encoder_weights``, or an ImageNet one from ``backbone_weights``) and the
     caption models run on ``device``; the "gnet" masker is GNet-RGB's ``masker_weights`` (None:
     the shipped ones)."""
@@ -50,17 +52,17 @@ def evaluate_captions(data: str | pathlib.Path, split: str = "test",
                                     masker_weights=masker_weights)
         index = {cid: i for i, cid in enumerate(features["clip_ids"])}
         rows = torch.tensor([index[c.clip_id] for c in clips])
-        sentences = predict(net, features["frames"][rows], features["vdm"][rows])
+        sentences = predict(net, features["frames"][rows], vdm_features(features, net.config)[rows])
         predictions = {c.clip_id: s for c, s in zip(clips, sentences)}
         scores = caption_scores(predictions, references)
         scores.update(command_accuracy(predictions, references))
-        results[name] = scores
+        results[name] = {"model": model_name(net.config), **scores}
     return results
 
 
 def format_table(results: dict) -> str:
     """The results as the paper's Table II, with exact and per-slot command accuracy."""
-    names = ("CNet", "V2C")
+    names = [MODEL_LABELS[results[m]["model"]] for m in ("cnet", "v2c")]
     lines = [f"Captioning on {results['clips']} {results['split']} clips "
              f"(VDM masks: {results['masker']})",
              f"{'':<10}" + "".join(f"{n:>10}" for n in names) + "   paper CNet / V2C"]

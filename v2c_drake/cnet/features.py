@@ -1,8 +1,10 @@
-"""Clip features for the caption models: F(I_t) of 30 sampled frames and F(V) of the VDM views.
+"""Clip features for the caption models: F(I_t) of 30 sampled frames, F(V) of the VDM views
+and of the whole VDM.
 
-``video_inputs`` samples a clip's frames and cuts its two VDM views (``vdm.vdm_views``) from the
-first and last frame's object masks (``maskers``); ``encode_clip`` runs both through the frozen
-backbone (the project's frame encoder, or VGG16 or Inception-v3: ``backbones``).
+``video_inputs`` samples a clip's frames and makes its VDM and two VDM views (``vdm.vdm_views``)
+from the first and last frame's object masks (``maskers``); ``encode_clip`` runs them through the
+frozen backbone (the project's frame encoder, or VGG16 or Inception-v3: ``backbones``). A caption
+model reads the views' features or the VDM's (``vdm_features``, by its ``vdm_input``).
 ``extract_features`` does that for every clip of a data set once and caches the result in
 ``DIR/features_<masker>.pt`` (``features_<masker>_<backbone>.pt`` for an ImageNet backbone; with
 ``features_key``: a different backbone, its weights, the view code or GNet-RGB recomputes it).
@@ -20,7 +22,7 @@ import torch
 from v2c_drake.cnet import vdm as vdm_module
 from v2c_drake.cnet.backbones import make_backbone, weights_digest
 from v2c_drake.cnet.maskers import GNET_RGB_WEIGHTS, MASKERS, make_masker
-from v2c_drake.cnet.model import uniform_frame_indices
+from v2c_drake.cnet.model import CaptionConfig, uniform_frame_indices
 from v2c_drake.cnet.vdm import vdm_views
 from v2c_drake.data.demo_clips import instance_masks, load_split
 from v2c_drake.data.iit_v2c import Clip
@@ -29,35 +31,43 @@ from v2c_drake.paths import SHIPPED_WEIGHTS
 from v2c_drake.progress import progress_bar
 from v2c_drake.video import read_video
 
-CACHE_KEYS = ("key", "masker", "clip_ids", "frames", "vdm")  # what extract_features writes
+CACHE_KEYS = ("key", "masker", "clip_ids", "frames", "vdm", "vdm_map")  # what extract_features writes
 
 
 def clip_inputs(data: pathlib.Path, clip: Clip, masker_name: str, num_frames: int = 30,
-                masker_weights: str | os.PathLike | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """A clip's ``num_frames`` uniformly sampled frames uint8 (T, H, W, 3) and its VDM views
-    (2, S, S, 3) (``vdm.vdm_views``) from its annotated first and last frame (the "gnet"
-    masker with GNet-RGB's ``masker_weights``, None: the shipped ones)."""
+                masker_weights: str | os.PathLike | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A clip's ``num_frames`` uniformly sampled frames uint8 (T, H, W, 3), its VDM (H, W, 3)
+    and VDM views (2, S, S, 3) (``vdm.vdm_views``) from its annotated first and last frame (the
+    "gnet" masker with GNet-RGB's ``masker_weights``, None: the shipped ones)."""
     frames, _ = read_video(data / "clips" / f"{clip.clip_id}.mp4")
     first, last = instance_masks(data, clip.clip_id) if masker_name == "ground_truth" else (None, None)
     return video_inputs(frames[clip.first_frame:clip.last_frame + 1],
                         make_masker(masker_name, first, last, weights=masker_weights), num_frames)
 
 
-def video_inputs(frames: np.ndarray, masker, num_frames: int = 30) -> tuple[np.ndarray, np.ndarray]:
-    """Sampled frames (T, H, W, 3) and VDM views (2, S, S, 3) of a whole video's frames
-    (T, H, W, 3), object masks of the first and last frame from ``masker``."""
-    return frames[uniform_frame_indices(len(frames), num_frames)], clip_views(frames[0], frames[-1], masker)
+def video_inputs(frames: np.ndarray, masker, num_frames: int = 30) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sampled frames (T, H, W, 3), the VDM (H, W, 3) and the VDM views (2, S, S, 3) of a whole
+    video's frames (T, H, W, 3), object masks of the first and last frame from ``masker``."""
+    return frames[uniform_frame_indices(len(frames), num_frames)], *clip_views(frames[0], frames[-1], masker)
 
 
-def clip_views(first: np.ndarray, last: np.ndarray, masker) -> np.ndarray:
-    """``vdm.vdm_views`` (2, S, S, 3) of a clip's first and last frame, masks from ``masker``."""
+def clip_views(first: np.ndarray, last: np.ndarray, masker) -> tuple[np.ndarray, np.ndarray]:
+    """``vdm.vdm_views`` of a clip's first and last frame, masks from ``masker``: the VDM
+    (H, W, 3) and the views (2, S, S, 3)."""
     return vdm_views(first, last, masker.object_mask(first, "first"), masker.object_mask(last, "last"))
 
 
-def encode_clip(extractor, sampled: np.ndarray, views: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-    """F(I_t) of the sampled frames (T, D) and F(V) (2D,): the moved view's and the target
-    view's features side by side."""
-    return extractor(sampled), extractor(views).flatten()
+def encode_clip(extractor, sampled: np.ndarray, vdm: np.ndarray,
+                views: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """F(I_t) of the sampled frames (T, D), F(V) of the views (2D,): the moved view's and the
+    target view's features side by side, and F(V) of the whole VDM (D,)."""
+    return extractor(sampled), extractor(views).flatten(), extractor(vdm).flatten()
+
+
+def vdm_features(features: dict, config: CaptionConfig) -> torch.Tensor:
+    """The VDM features a caption model of ``config`` reads from ``extract_features``' result:
+    the views' "vdm" (N, 2D) or, for ``vdm_input`` "map", the whole VDM's "vdm_map" (N, D)."""
+    return features["vdm_map" if config.vdm_input == "map" else "vdm"]
 
 
 def _digest(path: str | os.PathLike) -> str:
@@ -105,7 +115,8 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
                      device: str | torch.device = "cpu", backbone: str = "ours",
                      backbone_weights: str | os.PathLike | None = None,
                      masker_weights: str | os.PathLike | None = None) -> dict:
-    """{"clip_ids", "frames" (N, 30, D) float32, "vdm" (N, 2D) float32, "masker"} for the clips of
+    """{"clip_ids", "frames" (N, 30, D), "vdm" (N, 2D) (the views), "vdm_map" (N, D) (the whole
+    VDM), all float32, "masker"} for the clips of
     ``split``, by ``backbone`` (``backbones.make_backbone``: "ours" reads ``encoder_path``, an
     ImageNet one ``backbone_weights``), cached in ``DIR/features_<masker>[_<backbone>].pt``: a
     cache with the same ``features_key`` (backbone weights, masker weights, view code) that holds
@@ -130,17 +141,15 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
         if all(cid in where for cid in ids):
             rows = torch.tensor([where[cid] for cid in ids])
             return {"clip_ids": ids, "masker": masker_name,
-                    "frames": cached["frames"][rows].float(), "vdm": cached["vdm"][rows].float()}
-    frames_out, vdm_out = [], []
-    for clip in progress_bar(clips, desc=f"features ({masker_name} masks)", unit="clip", disable=not progress):
-        frame_features, vdm_features = encode_clip(
-            extractor, *clip_inputs(data, clip, masker_name, masker_weights=masker_weights))
-        frames_out.append(frame_features.half())  # (30, D)
-        vdm_out.append(vdm_features.half())  # (2D,)
-    features = {"key": key, "masker": masker_name, "clip_ids": ids,
-                "frames": torch.stack(frames_out), "vdm": torch.stack(vdm_out)}
+                    **{name: cached[name][rows].float() for name in ("frames", "vdm", "vdm_map")}}
+    rows = [tuple(f.half() for f in encode_clip(extractor, *clip_inputs(data, clip, masker_name,
+                                                                        masker_weights=masker_weights)))
+            for clip in progress_bar(clips, desc=f"features ({masker_name} masks)", unit="clip",
+                                     disable=not progress)]
+    features = {"key": key, "masker": masker_name, "clip_ids": ids,  # (N, 30, D), (N, 2D), (N, D)
+                **{name: torch.stack([row[k] for row in rows]) for k, name in enumerate(("frames", "vdm", "vdm_map"))}}
     with atomic_path(cache) as tmp:
         torch.save(features, tmp)
-    return {"clip_ids": ids, "masker": masker_name, "frames": features["frames"].float(),
-            "vdm": features["vdm"].float()}
+    return {"clip_ids": ids, "masker": masker_name,
+            **{name: features[name].float() for name in ("frames", "vdm", "vdm_map")}}
 

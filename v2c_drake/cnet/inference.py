@@ -15,13 +15,12 @@ import torch
 
 from v2c_drake.cnet.backbones import check_backbone_weights, make_backbone
 from v2c_drake.cnet.encoder import FeatureExtractor
-from v2c_drake.cnet.features import encode_clip
+from v2c_drake.cnet.features import encode_clip, vdm_features
 from v2c_drake.cnet.maskers import make_masker
 from v2c_drake.cnet.model import CNet, uniform_frame_indices
-from v2c_drake.cnet.vdm import vdm_views, video_difference_map
+from v2c_drake.cnet.vdm import vdm_views
 from v2c_drake.data.demo_clips import instance_masks
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.colour_mask import colour_mask
 from v2c_drake.paths import SHIPPED_WEIGHTS
 from v2c_drake.video import read_video
 
@@ -40,7 +39,8 @@ def predict(net: CNet, frames: torch.Tensor, vdm: torch.Tensor, batch_size: int 
 class VdmViews:
     """What the VDM of a clip showed: ``vdm`` uint8 (H, W, 3), the ``vdm.video_difference_map``
     of the first and last frame's colour masks, and ``views`` uint8 (2, S, S, 3), the moved view
-    and the target view (``vdm.vdm_views``) that the caption model encoded.
+    and the target view (``vdm.vdm_views``); the caption model encoded one of them
+    (``CaptionConfig.vdm_input``).
 
     Immutable (read-only arrays), so a copy is the value itself (as Drake copies abstract state).
     """
@@ -104,11 +104,11 @@ class VideoCaptioner:
         first, last = frames[0], frames[-1]
         first_mask = self.masker.object_mask(first, "first")
         last_mask = self.masker.object_mask(last, "last")
-        views = vdm_views(first, last, first_mask, last_mask)
+        vdm, views = vdm_views(first, last, first_mask, last_mask)
         sampled = frames[uniform_frame_indices(len(frames), self.net.config.num_frames)]
-        frame_features, vdm_features = encode_clip(self.extractor, sampled, views)
-        sentence = predict(self.net, frame_features[None], vdm_features[None])[0]
-        vdm = video_difference_map(colour_mask(first, first_mask), colour_mask(last, last_mask))
+        frame_features, views_features, map_features = encode_clip(self.extractor, sampled, vdm, views)
+        features = {"vdm": views_features[None], "vdm_map": map_features[None]}
+        sentence = predict(self.net, frame_features[None], vdm_features(features, self.net.config))[0]
         return sentence, VdmViews(vdm=vdm, views=views)
 
     def __call__(self, frames: np.ndarray) -> str:

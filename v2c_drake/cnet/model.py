@@ -9,7 +9,9 @@ Both are LSTM sequence-to-sequence captioners over 30 uniformly sampled frames:
     DecoderLSTM starts from (h_enc, c_enc) and reads <bos> w_1 .. w_{m-1}; a linear softmax
     layer over the vocabulary predicts w_1 .. w_m, w_m = <eoc>, m <= 30.
 
-``CaptionConfig.use_vdm`` chooses: True is CNet, False is V2C. Training is teacher forcing with
+``CaptionConfig.use_vdm`` chooses: True is CNet, False is V2C; ``vdm_input`` what F(V) is: "views"
+(ours, the moved and the target view's features: ``vdm.vdm_views``) or "map" (the paper's, the
+whole VDM's feature). Training is teacher forcing with
 cross entropy over the words and <eoc> (padding ignored); decoding is greedy or beam search, up
 to ``max_words`` ids, stopping at <eoc>.
 """
@@ -30,15 +32,19 @@ from v2c_drake.commands import BOS_ID, EOC_ID, PAD_ID, VOCAB, VOCABULARY, Vocabu
 from v2c_drake.errors import InputError
 from v2c_drake.training import load_weights, save_weights
 
-TRAIN_HINT = "train one with `v2c train cnet --data DIR --model cnet|v2c --out FILE`"
+TRAIN_HINT = "train one with `v2c train cnet --data DIR --model cnet|cnet_map|v2c --out FILE`"
+
+
+VDM_INPUTS = {"views": 2, "map": 1}  # CaptionConfig.vdm_input -> backbone features in F(V)
 
 
 @dataclasses.dataclass
 class CaptionConfig:
     frame_feature_dim: int = 512  # D_f, width of F(I_t)
-    vdm_feature_dim: int = 1024  # D_v, width of F(V): the moved and the target view's
-    # features, 512 each (``train.encode_clip``; ignored when use_vdm is False)
+    vdm_feature_dim: int = 1024  # D_v, width of F(V): 2 D_f for the views, D_f for the map
+    # (``features.encode_clip``; ignored when use_vdm is False)
     use_vdm: bool = True  # True: CNet; False: the V2C baseline (frame features only)
+    vdm_input: str = "views"  # F(V) of "views" (the moved and the target view) or "map" (the VDM)
     hidden: int = 512  # LSTM units of encoder and decoder; also the encoder's input width
     num_frames: int = 30  # frames sampled uniformly per clip
     max_words: int = 30  # ids per caption: words, <eoc>, <pad>...
@@ -54,28 +60,49 @@ class CaptionConfig:
     def __post_init__(self):
         if self.backbone not in BACKBONES:
             raise ValueError(f"backbone {self.backbone!r}: allowed {', '.join(BACKBONES)}")
+        if self.vdm_input not in VDM_INPUTS:
+            raise ValueError(f"vdm_input {self.vdm_input!r}: allowed {', '.join(VDM_INPUTS)}")
         if self.backbone != "ours":
             width = BACKBONES[self.backbone].feature_dim
-            if (self.frame_feature_dim, self.vdm_feature_dim) != (width, 2 * width):
+            vdm_width = VDM_INPUTS[self.vdm_input] * width
+            if (self.frame_feature_dim, self.vdm_feature_dim) != (width, vdm_width):
                 raise ValueError(f"backbone {self.backbone} gives {width}-d features: "
-                                 f"frame_feature_dim must be {width} and vdm_feature_dim {2 * width}")
+                                 f"frame_feature_dim must be {width} and vdm_feature_dim {vdm_width}")
+
+
+MODELS = {"cnet": {"use_vdm": True, "vdm_input": "views"},  # --model NAME -> CaptionConfig fields
+          "cnet_map": {"use_vdm": True, "vdm_input": "map"},
+          "v2c": {"use_vdm": False, "vdm_input": "views"}}
+
+
+def model_name(config: CaptionConfig) -> str:
+    """The ``MODELS`` name of ``config``: "cnet", "cnet_map" (CNet reading the paper's whole
+    VDM) or "v2c"."""
+    return "v2c" if not config.use_vdm else "cnet" if config.vdm_input == "views" else "cnet_map"
 
 
 def model_config(name: str, **overrides) -> CaptionConfig:
-    """``CaptionConfig`` for ``--model cnet`` (with VDM) or ``--model v2c`` (without)."""
-    if name not in ("cnet", "v2c"):
-        raise InputError(f"model {name!r}: expected cnet or v2c")
-    return CaptionConfig(use_vdm=(name == "cnet"), **overrides)
+    """``CaptionConfig`` for ``--model NAME`` (``MODELS``) with the frame encoder's widths."""
+    return with_model(CaptionConfig(**overrides), name)
+
+
+def with_model(config: CaptionConfig, name: str) -> CaptionConfig:
+    """``config`` as the model ``name`` (``MODELS``), its F(V) width set to match."""
+    if name not in MODELS:
+        raise InputError(f"model {name!r}: expected {', '.join(MODELS)}")
+    fields = MODELS[name]
+    return dataclasses.replace(config, **fields,
+                               vdm_feature_dim=VDM_INPUTS[fields["vdm_input"]] * config.frame_feature_dim)
 
 
 def with_backbone(config: CaptionConfig, backbone: str) -> CaptionConfig:
     """``config`` reading ``backbone``'s features (``backbones.BACKBONES``): its feature widths
-    set to the backbone's (D for F(I_t), 2D for F(V); "ours": the frame encoder's 512)."""
+    set to the backbone's (D for F(I_t), 2D or D for F(V); "ours": the frame encoder's 512)."""
     if backbone not in BACKBONES:
         raise InputError(f"backbone {backbone!r}: allowed {', '.join(BACKBONES)}")
     width = CaptionConfig.frame_feature_dim if backbone == "ours" else BACKBONES[backbone].feature_dim
     return dataclasses.replace(config, backbone=backbone, backbone_sha256=None, frame_feature_dim=width,
-                               vdm_feature_dim=2 * width)
+                               vdm_feature_dim=VDM_INPUTS[config.vdm_input] * width)
 
 
 def uniform_frame_indices(num_frames_in_clip: int, num: int = 30) -> np.ndarray:

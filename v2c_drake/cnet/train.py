@@ -12,10 +12,11 @@ Three steps, each resumable:
    (``encoder_loss``). AdamW with a one-cycle learning rate (``training.Schedule``). Written to
    ``models/weights/frame_encoder.pt``.
 2. ``extract_features``: F(I_t) of the 30 uniformly sampled frames and F(V) (the two views'
-   features side by side, ``encode_clip``) of every clip, by
+   features side by side, and the whole VDM's: ``encode_clip``) of every clip, by
    the frozen encoder, cached once in ``DIR/features_<masker>.pt`` (with ``features_key``: a
    different encoder, view code or GNet-RGB recomputes it).
-3. ``train_caption_model``: CNet (``use_vdm``) or V2C by teacher forcing on the cached features
+3. ``train_caption_model``: CNet (``use_vdm``; reading the views' or, ``vdm_input`` "map",
+   the whole VDM's F(V)) or V2C by teacher forcing on the cached features
    (AdamW, weight decay 0.01, the learning rate falling from ``lr`` to 0 on a cosine over the
    epochs, gradients clipped to norm 5). After each epoch, the share of val-split clips whose
    greedy caption is their command exactly (``val_exact``: what epochs and designs are chosen
@@ -45,10 +46,10 @@ import torch.nn.functional as F
 from v2c_drake import labels
 from v2c_drake.cnet.backbones import weights_digest
 from v2c_drake.cnet.encoder import EncoderConfig, FrameEncoder, frames_to_tensor
-from v2c_drake.cnet.features import clip_views, extract_features, features_key
+from v2c_drake.cnet.features import clip_views, extract_features, features_key, vdm_features
 from v2c_drake.cnet.inference import predict
 from v2c_drake.cnet.maskers import MASKERS, make_masker
-from v2c_drake.cnet.model import CaptionConfig, CNet, model_config
+from v2c_drake.cnet.model import CaptionConfig, CNet, model_config, model_name
 from v2c_drake.commands import HANDS, PAD_ID, encode, parse
 from v2c_drake.data.demo_clips import clip_record, instance_masks, load_split
 from v2c_drake.data.iit_v2c import Clip
@@ -122,8 +123,8 @@ class CaptionRecipe:
 
     @property
     def name(self) -> str:
-        """"cnet" or "v2c"."""
-        return "cnet" if self.model.use_vdm else "v2c"
+        """"cnet", "cnet_map" or "v2c" (``model.MODELS``)."""
+        return model_name(self.model)
 
 
 def _check(masker: str, epochs: int, batch_size: int) -> None:
@@ -196,7 +197,7 @@ def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, re
                                            replace=False), rng.integers(len(frames), size=1)])
         first, last = (instance_masks(data, clip.clip_id) if masker_name == "ground_truth"
                        else (None, None))
-        views = clip_views(frames[clip.first_frame], frames[clip.last_frame],
+        _, views = clip_views(frames[clip.first_frame], frames[clip.last_frame],
                            make_masker(masker_name, first, last, weights=resolve(recipe.masker_weights)))
         turned = [np.rot90(v if k % 2 == 0 else v[::-1], k) for v in views for k in range(4)]
         x = torch.cat([frames_to_tensor(frames[picks], size), frames_to_tensor(np.stack(turned), size)])
@@ -294,7 +295,7 @@ def train_caption_model(data: str | pathlib.Path, out: str | pathlib.Path,
     index = {cid: i for i, cid in enumerate(features["clip_ids"])}
     train = load_split(data, "train")
     rows = torch.tensor([index[c.clip_id] for c in train])
-    frames, vdm = features["frames"][rows], features["vdm"][rows]
+    frames, vdm = features["frames"][rows], vdm_features(features, recipe.model)[rows]
     captions = torch.tensor([encode(c.command) for c in train])
     # teacher forcing needs only the ids up to the longest caption's <eoc>; the rest is <pad>
     captions = captions[:, :int((captions != PAD_ID).sum(1).max())]
@@ -359,7 +360,7 @@ def _exact(net: CNet, features: dict, rows: torch.Tensor, clips: list[Clip]) -> 
     is their command exactly; ``net`` is left in training mode."""
     net.eval()
     with torch.no_grad():
-        captions = predict(net, features["frames"][rows], features["vdm"][rows])
+        captions = predict(net, features["frames"][rows], vdm_features(features, net.config)[rows])
     net.train()
     return sum(c == clip.command for c, clip in zip(captions, clips)) / len(clips)
 

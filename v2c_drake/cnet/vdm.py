@@ -8,13 +8,14 @@ and the VDM is black after thresholding; a moved object leaves non-zero pixels w
 background) and where it is now. F(V), the VDM's CNN feature, is CNet's local feature; feed the
 VDM (H, W, 3) uint8 to the same ``FeatureExtractor`` as the frames.
 
-``vdm_views`` (our addition) is what CNet encodes: the VDM says *where* something changed, and
+``vdm_views`` (our addition) is what CNet encodes by default (``CaptionConfig.vdm_input``
+"views"; "map" is the paper's F(V) of the whole VDM): the VDM says *where* something changed, and
 two views cut from the first frame's colour mask say *what*: the moved view holds the object
 segments the VDM found vacated (the moved object, where it was), the target view the segments
 under its new place (what it was put on or into, seen before it was covered). Both are squares
 of a fixed fraction of the frame, so objects keep their size (a block is smaller than a plate).
-With the paper's VDM alone the captioner had to find the target in whole-frame features, which
-at our frame size failed half the time (target slot 0.53 on held-out clips).
+With the paper's VDM alone the captioner has to find the target in whole-frame features
+(docs/results.md compares the two on the val split).
 """
 
 from __future__ import annotations
@@ -53,9 +54,9 @@ def video_difference_map(first_colour_mask: np.ndarray, last_colour_mask: np.nda
 
 def vdm_views(first_frame: np.ndarray, last_frame: np.ndarray, first_mask: np.ndarray,
               last_mask: np.ndarray, threshold: int = DEFAULT_THRESHOLD,
-              view_fraction: float = VIEW_FRACTION) -> np.ndarray:
-    """The moved view and the target view of a clip, uint8 (2, S, S, 3), S = ``view_fraction``
-    of the frames' shorter side.
+              view_fraction: float = VIEW_FRACTION) -> tuple[np.ndarray, np.ndarray]:
+    """A clip's VDM, uint8 (H, W, 3), and its moved and target views cut with it, uint8
+    (2, S, S, 3), S = ``view_fraction`` of the frames' shorter side.
 
     ``first_frame``/``last_frame``: (H, W, 3) uint8; ``first_mask``/``last_mask``: (H, W) bool
     object masks of them. With V = ``video_difference_map`` of their colour masks, a pixel is
@@ -76,8 +77,9 @@ def vdm_views(first_frame: np.ndarray, last_frame: np.ndarray, first_mask: np.nd
     if last_mask.shape != (H, W) or first_frame.shape[:2] != (H, W) or last_frame.shape[:2] != (H, W):
         raise ValueError(f"frames {first_frame.shape}, {last_frame.shape} and masks {first_mask.shape}, "
                          f"{last_mask.shape} must share one (H, W)")
-    changed = video_difference_map(colour_mask(first_frame, first_mask),
-                                   colour_mask(last_frame, last_mask), threshold).any(axis=2)
+    vdm = video_difference_map(colour_mask(first_frame, first_mask), colour_mask(last_frame, last_mask),
+                               threshold)
+    changed = vdm.any(axis=2)
     old_place = _main_region(changed & first_mask & ~last_mask)
     new_place = _main_region(changed & last_mask)
     count, segments = cv2.connectedComponents(first_mask.astype(np.uint8), connectivity=8)
@@ -88,7 +90,7 @@ def vdm_views(first_frame: np.ndarray, last_frame: np.ndarray, first_mask: np.nd
     counted[0] = False  # the background
     moved, target = (counted & (out > into))[segments], (counted & (out <= into))[segments]
     side = max(1, round(view_fraction * min(H, W)))
-    return np.stack([_view(first_frame, m, side) for m in (moved, target)])
+    return vdm, np.stack([_view(first_frame, m, side) for m in (moved, target)])
 
 
 def _main_region(pixels: np.ndarray) -> np.ndarray:
