@@ -11,7 +11,9 @@ from v2c_drake.cnet.backbones import (
     BACKBONES, InceptionV3Features, VGG16Features, check_backbone_weights, make_backbone, weights_digest,
 )
 from v2c_drake.cnet.encoder import EncoderConfig, FeatureExtractor, FrameEncoder
+from v2c_drake.cnet.model import CNet
 from v2c_drake.errors import InputError
+from v2c_drake.paths import SHIPPED_WEIGHTS
 from v2c_drake.training import save_weights
 
 torch.set_num_threads(1)
@@ -366,3 +368,20 @@ def test_a_caption_model_reads_only_the_backbone_weights_it_was_trained_with(tmp
                     "randomly initialised vgg16")
     _one_line_error(lambda: check_backbone_weights("vgg16", sha, tmp_path / "gone.pth", "cnet.pt"),
                     "gone.pth", "no such")
+
+
+def test_a_caption_model_reads_only_the_frame_encoder_it_was_trained_with(tmp_path):
+    trained, other = tmp_path / "encoder.pt", tmp_path / "other_encoder.pt"
+    trained.write_bytes(b"the encoder it was trained with")
+    other.write_bytes(b"another encoder")
+    sha = weights_digest(trained)
+    check_backbone_weights("ours", sha, trained, "cnet.pt")
+    check_backbone_weights("ours", None, other, "cnet.pt")  # a model that recorded none
+    _one_line_error(lambda: check_backbone_weights("ours", sha, other, "cnet.pt"),
+                    "other_encoder.pt", "not the frame encoder", "--encoder")
+
+
+def test_the_shipped_caption_models_name_the_shipped_frame_encoder():
+    encoder = weights_digest(SHIPPED_WEIGHTS["frame_encoder"])
+    for name in ("cnet", "v2c"):
+        assert CNet.load(SHIPPED_WEIGHTS[name]).config.backbone_sha256 == encoder, name

@@ -10,12 +10,13 @@ import pytest
 import torch
 
 from v2c_drake import training
+from v2c_drake.cnet.backbones import weights_digest
 from v2c_drake.cnet.model import CaptionConfig, CNet, model_config
 from v2c_drake.cnet.train import CaptionRecipe, EncoderRecipe
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import GNet
 from v2c_drake.gnet.train import GNetRecipe, Run, Stage, override
-from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS
+from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS, resolve
 from v2c_drake.training import (OptimizerConfig, Schedule, ScheduleConfig, load_recipe, recipe_dict,
                                 recipe_sha256)
 
@@ -57,7 +58,11 @@ def test_shipped_gnet_rgb_was_made_by_its_recipe():
 
 @pytest.mark.parametrize("name", ["cnet", "v2c"])
 def test_shipped_caption_weights_are_the_recipes_networks(name):
-    assert CNet.load(SHIPPED_WEIGHTS[name]).config == load_recipe(CONFIGS_DIR / f"{name}.yaml", CaptionRecipe).model
+    recipe = load_recipe(CONFIGS_DIR / f"{name}.yaml", CaptionRecipe)
+    # training records the sha256 of the frame encoder the model read: the recipe's, the shipped one
+    assert resolve(recipe.encoder).resolve() == SHIPPED_WEIGHTS["frame_encoder"].resolve()
+    expected = dataclasses.replace(recipe.model, backbone_sha256=weights_digest(SHIPPED_WEIGHTS["frame_encoder"]))
+    assert CNet.load(SHIPPED_WEIGHTS[name]).config == expected
 
 
 def test_shipped_encoder_is_the_recipes_network():

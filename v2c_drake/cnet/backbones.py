@@ -390,10 +390,14 @@ def weights_digest(path: str | os.PathLike) -> str:
 
 def check_backbone_weights(name: str, trained_sha256: str | None, weights: str | os.PathLike | None,
                            model_path: str | os.PathLike) -> None:
-    """InputError, one line, unless ``weights`` (None: the seeded random initialisation) are
-    the ``name`` backbone's weights that the caption model at ``model_path`` was trained on
-    (``trained_sha256``; None: a random initialisation)."""
-    if name == "ours":
+    """InputError, one line, unless ``weights`` are the ``name`` backbone's weights that the
+    caption model at ``model_path`` was trained on (``trained_sha256``). For "ours" ``weights``
+    is the frame encoder's file (a model that recorded none is not checked); for an ImageNet
+    backbone None is the seeded random initialisation, and so is ``trained_sha256`` None."""
+    if name == "ours":  # a missing file is named by the encoder's loader
+        if trained_sha256 is not None and pathlib.Path(weights).is_file() and weights_digest(weights) != trained_sha256:
+            raise InputError(f"{weights}: not the frame encoder {model_path} was trained on "
+                             f"(sha256 {trained_sha256[:16]}...); give that file with --encoder")
         return
     if trained_sha256 is None and weights is not None:
         raise InputError(f"{weights}: {model_path} was trained on a randomly initialised {name}; "

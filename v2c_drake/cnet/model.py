@@ -53,7 +53,8 @@ class CaptionConfig:
     dropout: float = 0.2
     # the network whose features F(I_t), F(V) this model reads (``backbones.BACKBONES``): "ours"
     # (the project's FrameEncoder, 512-d), "vgg16" (4096-d) or "inception_v3" (2048-d), and the
-    # sha256 of the ImageNet weights it was trained with (None: a seeded random initialisation)
+    # sha256 of the backbone weights it was trained with: the frame encoder's file for "ours"
+    # (None: not recorded), the ImageNet weights otherwise (None: a seeded random initialisation)
     backbone: str = "ours"
     backbone_sha256: str | None = None
 

@@ -309,8 +309,9 @@ def train_caption_model(data: str | pathlib.Path, out: str | pathlib.Path,
                 "features": features_key(encoder_weights, masker_name, backbone, backbone_weights, masker_weights),
                 "clips": len(train)}
     ckpt_path = checkpoint_path(out)
+    read = encoder_weights if backbone == "ours" else backbone_weights
     model_config = dataclasses.replace(  # the caption model records the backbone weights it reads
-        recipe.model, backbone_sha256=None if backbone_weights is None else weights_digest(backbone_weights))
+        recipe.model, backbone_sha256=None if read is None else weights_digest(read))
     run = start_run(ckpt_path, settings, recipe.seed, lambda: CNet(model_config), recipe.optimizer, proc)
     net, optimizer, scaler, generator, done, history = (run.model, run.optimizer, run.scaler, run.generator,
                                                         run.epoch, run.history)
