@@ -375,9 +375,9 @@ def test_a_caption_model_reads_only_the_frame_encoder_it_was_trained_with(tmp_pa
     trained.write_bytes(b"the encoder it was trained with")
     other.write_bytes(b"another encoder")
     sha = weights_digest(trained)
-    check_backbone_weights("ours", sha, trained, "cnet.pt")
-    check_backbone_weights("ours", None, other, "cnet.pt")  # a model that recorded none
-    _one_line_error(lambda: check_backbone_weights("ours", sha, other, "cnet.pt"),
+    check_backbone_weights("ours", sha, None, "cnet.pt", frame_encoder=trained)
+    check_backbone_weights("ours", None, None, "cnet.pt", frame_encoder=other)  # a model that recorded none
+    _one_line_error(lambda: check_backbone_weights("ours", sha, None, "cnet.pt", frame_encoder=other),
                     "other_encoder.pt", "not the frame encoder", "--encoder")
 
 

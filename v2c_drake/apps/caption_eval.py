@@ -41,8 +41,8 @@ def evaluate_captions(data: str | pathlib.Path, split: str = "test",
     weights = {"cnet": cnet_weights, "v2c": v2c_weights}
     nets = {name: CNet.load(path).to(device) for name, path in weights.items()}
     for name, net in nets.items():  # before any features are computed
-        check_backbone_weights(net.config.backbone, net.config.backbone_sha256,
-                               backbone_weights if net.config.backbone != "ours" else encoder_weights, weights[name])
+        check_backbone_weights(net.config.backbone, net.config.backbone_sha256, backbone_weights, weights[name],
+                               frame_encoder=encoder_weights)
     references = {c.clip_id: [c.command] for c in clips}
     results: dict = {"split": split, "clips": len(clips), "masker": masker}
     for name, net in nets.items():

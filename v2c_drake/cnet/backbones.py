@@ -21,8 +21,9 @@ file they are randomly initialised (PyTorch's default initialisation, seeded wit
 features reads the same features when it runs). ``.extractor()`` wraps one as a
 ``FeatureExtractor`` (uint8 frames in). ``make_backbone`` builds any of ``BACKBONES``, the
 project's own ``FrameEncoder`` ("ours") included, as a ``FeatureExtractor``; a caption model
-records which backbone it reads (``CaptionConfig.backbone``) and the sha256 of the ImageNet
-weights it was trained with (``weights_digest``), and ``check_backbone_weights`` refuses others.
+records which backbone it reads (``CaptionConfig.backbone``) and the sha256 of the weights it
+was trained with (``backbone_digest``: the frame encoder's file, or the ImageNet weights), and
+``check_backbone_weights`` refuses others.
 """
 
 from __future__ import annotations
@@ -388,15 +389,25 @@ def weights_digest(path: str | os.PathLike) -> str:
     return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
+def backbone_digest(name: str, weights: str | os.PathLike | None = None,
+                    frame_encoder: str | os.PathLike | None = None) -> str | None:
+    """The sha256 a caption model records of the backbone ``name`` it reads, with the arguments
+    of ``make_backbone``: the frame encoder's file for "ours", the ImageNet ``weights``
+    otherwise (None: the seeded random initialisation, recorded as None)."""
+    path = frame_encoder if name == "ours" else weights
+    return None if path is None else weights_digest(path)
+
+
 def check_backbone_weights(name: str, trained_sha256: str | None, weights: str | os.PathLike | None,
-                           model_path: str | os.PathLike) -> None:
-    """InputError, one line, unless ``weights`` are the ``name`` backbone's weights that the
-    caption model at ``model_path`` was trained on (``trained_sha256``). For "ours" ``weights``
-    is the frame encoder's file (a model that recorded none is not checked); for an ImageNet
-    backbone None is the seeded random initialisation, and so is ``trained_sha256`` None."""
+                           model_path: str | os.PathLike, frame_encoder: str | os.PathLike | None = None) -> None:
+    """InputError, one line, unless the backbone ``name`` of ``make_backbone(name, weights,
+    frame_encoder)`` reads the weights that the caption model at ``model_path`` was trained on
+    (``trained_sha256``, as ``backbone_digest`` recorded it). For "ours" a model that recorded
+    none is not checked; for an ImageNet backbone None is the seeded random initialisation."""
     if name == "ours":  # a missing file is named by the encoder's loader
-        if trained_sha256 is not None and pathlib.Path(weights).is_file() and weights_digest(weights) != trained_sha256:
-            raise InputError(f"{weights}: not the frame encoder {model_path} was trained on "
+        if trained_sha256 is not None and frame_encoder is not None and pathlib.Path(frame_encoder).is_file() \
+                and weights_digest(frame_encoder) != trained_sha256:
+            raise InputError(f"{frame_encoder}: not the frame encoder {model_path} was trained on "
                              f"(sha256 {trained_sha256[:16]}...); give that file with --encoder")
         return
     if trained_sha256 is None and weights is not None:

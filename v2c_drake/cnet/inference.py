@@ -67,8 +67,7 @@ def load_caption_model(weights: str | pathlib.Path, encoder_weights: str | pathl
     (``backbones.check_backbone_weights``); both on ``device``."""
     net = CNet.load(weights).to(device)
     name = net.config.backbone
-    check_backbone_weights(name, net.config.backbone_sha256,
-                           encoder_weights if name == "ours" else backbone_weights, weights)
+    check_backbone_weights(name, net.config.backbone_sha256, backbone_weights, weights, frame_encoder=encoder_weights)
     extractor = make_backbone(name, backbone_weights if name != "ours" else None,
                               frame_encoder=encoder_weights if name == "ours" else None, device=device)
     return net, extractor

@@ -44,7 +44,7 @@ import torch
 import torch.nn.functional as F
 
 from v2c_drake import labels
-from v2c_drake.cnet.backbones import weights_digest
+from v2c_drake.cnet.backbones import backbone_digest
 from v2c_drake.cnet.encoder import EncoderConfig, FrameEncoder, frames_to_tensor
 from v2c_drake.cnet.features import clip_views, extract_features, features_key, vdm_features
 from v2c_drake.cnet.inference import predict
@@ -309,9 +309,8 @@ def train_caption_model(data: str | pathlib.Path, out: str | pathlib.Path,
                 "features": features_key(encoder_weights, masker_name, backbone, backbone_weights, masker_weights),
                 "clips": len(train)}
     ckpt_path = checkpoint_path(out)
-    read = encoder_weights if backbone == "ours" else backbone_weights
     model_config = dataclasses.replace(  # the caption model records the backbone weights it reads
-        recipe.model, backbone_sha256=None if read is None else weights_digest(read))
+        recipe.model, backbone_sha256=backbone_digest(backbone, backbone_weights, encoder_weights))
     run = start_run(ckpt_path, settings, recipe.seed, lambda: CNet(model_config), recipe.optimizer, proc)
     net, optimizer, scaler, generator, done, history = (run.model, run.optimizer, run.scaler, run.generator,
                                                         run.epoch, run.history)
