@@ -151,6 +151,24 @@ def test_clutter_adds_to_the_nominal_arrangement_and_scale_resizes(small_camera,
     assert scaled.pool == batch.pool and set(scaled.scales) <= set(S.ScaleShift().factors)
 
 
+def test_the_moved_demo_camera_turns_back_to_the_table_it_filmed():
+    """demo_camera's oblique view still films the workspace: the table point at the nominal
+    image centre stays in the moved camera's image (a random tilt axis loses it often)."""
+    camera = demos.demo_camera()
+    X_WB = camera.X_PB.GetDeterministicValue()
+    z_W = X_WB.rotation().matrix()[:, 2]
+    p_WCentre = X_WB.translation() + z_W * (-X_WB.translation()[2] / z_W[2])  # on the table, z = 0
+    f, (cx, cy) = camera.focal_y(), camera.principal_point()
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        X_WC = S.moved_camera(rng, X_WB, S.DemoCameraShift())
+        tilt = np.degrees(np.arccos(np.clip(X_WC.rotation().matrix()[:, 2] @ z_W, -1, 1)))
+        assert 10.0 - 1e-6 <= tilt <= 20.0 + 1e-6
+        p_C = X_WC.inverse() @ p_WCentre
+        u, v = f * p_C[0] / p_C[2] + cx, f * p_C[1] / p_C[2] + cy
+        assert p_C[2] > 0 and 0.15 * camera.width < u < 0.85 * camera.width and 0.15 * camera.height < v < 0.85 * camera.height
+
+
 def test_each_demo_shift_changes_what_it_names_and_nothing_else():
     camera = demos.demo_camera()
     base = demos.sample_demo(0, 3, camera)

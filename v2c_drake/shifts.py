@@ -149,8 +149,9 @@ class CameraShift:
 @dataclasses.dataclass(frozen=True)
 class DemoCameraShift:
     """The demonstration camera moved ``move_m`` along a random horizontal direction, raised or
-    lowered by ``height_m``, and tilted ``tilt_deg`` about a random image-plane axis (an
-    oblique view)."""
+    lowered by ``height_m``, and turned ``tilt_deg`` back towards where it looked: an oblique
+    view of the same table, as a camera set up to film a demonstration is pointed at it (tilted
+    about a random axis, it often looks past the table's edge; docs/design.md)."""
 
     move_m: float = 0.10
     height_m: float = 0.15
@@ -310,11 +311,13 @@ def held_out(name: str):
 
 
 def camera_move(rng: np.random.Generator, move_m: tuple[float, float] | float, tilt_deg: tuple[float, float],
-                height_m: float = 0.0) -> tuple[np.ndarray, RotationMatrix]:
+                height_m: float = 0.0, R_WC: RotationMatrix | None = None) -> tuple[np.ndarray, RotationMatrix]:
     """A held-out camera displacement: (p, R) with p (m, world) of horizontal length in
     ``move_m`` along a random direction plus +-``height_m`` in z, and R a tilt in ``tilt_deg``
-    about a random axis of the camera's image plane (camera frame), so that X_WC' =
-    RigidTransform(p) @ X_WC @ RigidTransform(R)."""
+    about an axis of the camera's image plane (camera frame), so that X_WC' =
+    RigidTransform(p) @ X_WC @ RigidTransform(R). The axis is random, or, given the camera's
+    orientation ``R_WC``, the one that turns the optical axis against the horizontal move
+    (back towards what the camera looked at)."""
     low, high = (move_m, move_m) if np.isscalar(move_m) else move_m
     heading = rng.uniform(-math.pi, math.pi)
     length = rng.uniform(low, high)
@@ -323,13 +326,18 @@ def camera_move(rng: np.random.Generator, move_m: tuple[float, float] | float, t
     axis_angle = rng.uniform(-math.pi, math.pi)
     tilt = math.radians(rng.uniform(*tilt_deg))
     axis = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0])
+    if R_WC is not None:
+        z_W = R_WC.matrix()[:, 2]  # the optical axis in W
+        back_W = np.cross(z_W, -p * np.array([1.0, 1.0, 0.0]))  # turns z_W towards -p horizontally
+        if np.linalg.norm(back_W) > 1e-9:
+            axis = R_WC.inverse() @ (back_W / np.linalg.norm(back_W))
     return p, RotationMatrix(AngleAxis(tilt, axis))
 
 
 def moved_camera(rng: np.random.Generator, X_WC: RigidTransform, shift: CameraShift | DemoCameraShift) -> RigidTransform:
     """``X_WC`` displaced by a ``camera_move`` of ``shift``'s values."""
     if isinstance(shift, DemoCameraShift):
-        p, R = camera_move(rng, shift.move_m, shift.tilt_deg, shift.height_m)
+        p, R = camera_move(rng, shift.move_m, shift.tilt_deg, shift.height_m, X_WC.rotation())
     else:
         p, R = camera_move(rng, shift.move_m, shift.tilt_deg)
     return RigidTransform(p) @ X_WC @ RigidTransform(R)
