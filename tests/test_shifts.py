@@ -20,6 +20,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.cnet.maskers import ROBOT_IMAGE, dataset_scale
 from v2c_drake.gnet.augment import blur_draws, colour_gains, held_out_table_colours, repaint_draws
 from v2c_drake.gnet.model import GNetConfig
+from v2c_drake.planning.grasp_pose import CameraModel, depth_for_height, pixel_to_world
 from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone, training_glove
@@ -154,18 +155,16 @@ def test_clutter_adds_to_the_nominal_arrangement_and_scale_resizes(small_camera,
 def test_the_moved_demo_camera_turns_back_to_the_table_it_filmed():
     """demo_camera's oblique view still films the workspace: the table point at the nominal
     image centre stays in the moved camera's image (a random tilt axis loses it often)."""
-    camera = demos.demo_camera()
-    X_WB = camera.X_PB.GetDeterministicValue()
-    z_W = X_WB.rotation().matrix()[:, 2]
-    p_WCentre = X_WB.translation() + z_W * (-X_WB.translation()[2] / z_W[2])  # on the table, z = 0
-    f, (cx, cy) = camera.focal_y(), camera.principal_point()
+    camera = CameraModel.from_config(demos.demo_camera())
+    X_WB = camera.X_WC
+    p_WCentre = pixel_to_world(camera.cx, camera.cy, depth_for_height(camera.cx, camera.cy, 0.0, camera), camera)
     rng = np.random.default_rng(0)
     for _ in range(200):
         X_WC = S.moved_camera(rng, X_WB, S.DemoCameraShift())
-        tilt = np.degrees(np.arccos(np.clip(X_WC.rotation().matrix()[:, 2] @ z_W, -1, 1)))
+        tilt = np.degrees(np.arccos(np.clip(X_WC.rotation().matrix()[:, 2] @ X_WB.rotation().matrix()[:, 2], -1, 1)))
         assert 10.0 - 1e-6 <= tilt <= 20.0 + 1e-6
         p_C = X_WC.inverse() @ p_WCentre
-        u, v = f * p_C[0] / p_C[2] + cx, f * p_C[1] / p_C[2] + cy
+        u, v = camera.fx * p_C[0] / p_C[2] + camera.cx, camera.fy * p_C[1] / p_C[2] + camera.cy
         assert p_C[2] > 0 and 0.15 * camera.width < u < 0.85 * camera.width and 0.15 * camera.height < v < 0.85 * camera.height
 
 

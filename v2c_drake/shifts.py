@@ -323,13 +323,12 @@ def camera_move(rng: np.random.Generator, move_m: tuple[float, float] | float, t
     length = rng.uniform(low, high)
     up = height_m * (1.0 if rng.random() < 0.5 else -1.0)
     p = np.array([length * math.cos(heading), length * math.sin(heading), up])
-    axis_angle = rng.uniform(-math.pi, math.pi)
+    axis_angle = rng.uniform(-math.pi, math.pi)  # drawn either way: the tilt's draw stays in place
     tilt = math.radians(rng.uniform(*tilt_deg))
     axis = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0])
-    if R_WC is not None:
-        z_W = R_WC.matrix()[:, 2]  # the optical axis in W
-        back_W = np.cross(z_W, -p * np.array([1.0, 1.0, 0.0]))  # turns z_W towards -p horizontally
-        if np.linalg.norm(back_W) > 1e-9:
+    if R_WC is not None:  # the axis turning the optical axis (R_WC's z) against the horizontal move
+        back_W = np.cross(R_WC.matrix()[:, 2], [-p[0], -p[1], 0.0])
+        if np.linalg.norm(back_W) > 1e-9:  # none when the camera looks along the move
             axis = R_WC.inverse() @ (back_W / np.linalg.norm(back_W))
     return p, RotationMatrix(AngleAxis(tilt, axis))
 
