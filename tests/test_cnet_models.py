@@ -43,6 +43,25 @@ def test_shapes(use_vdm):
         m(frames, None if use_vdm else torch.randn(2, 1024), captions)
 
 
+def test_centred_frames_drop_what_stays_the_same_through_a_clip():
+    """With centre_frames, a look that adds the same feature vector to every frame of a clip
+    (a table top, a light) leaves the encoder's state unchanged; without it, it does not."""
+    torch.manual_seed(0)
+    frames, vdm = torch.randn(2, 30, 512), torch.randn(2, 1024)
+    static = torch.randn(2, 1, 512)  # (B, 1, D_f): the same in every frame of a clip
+    for centre in (True, False):
+        m = CNet(CaptionConfig(centre_frames=centre)).eval()
+        h, c = m.encode(frames, vdm)
+        h_shifted, c_shifted = m.encode(frames + static, vdm)
+        same = torch.allclose(h, h_shifted, atol=1e-5) and torch.allclose(c, c_shifted, atol=1e-5)
+        assert same == centre
+    # what changes through the clip still reaches the state
+    m = CNet(CaptionConfig(centre_frames=True)).eval()
+    moved = frames.clone()
+    moved[:, 10:20] += 1.0
+    assert not torch.allclose(m.encode(frames, vdm)[0], m.encode(moved, vdm)[0], atol=1e-3)
+
+
 def test_model_config_names():
     assert model_config("cnet").use_vdm and not model_config("v2c").use_vdm
     # CNet-map reads F(V) of the paper's whole VDM: one backbone feature, not the two views'

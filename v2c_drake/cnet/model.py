@@ -5,6 +5,8 @@ Both are LSTM sequence-to-sequence captioners over 30 uniformly sampled frames:
     x_t = [W_I F(I_t) ; W_V F(V)]     t = 1..30        (CNet: frame and VDM feature, each
                                                         projected to half of the input units)
     x_t = W_I F(I_t)                                   (V2C: the frame feature alone)
+                                                       (``centre_frames``: F(I_t) minus its
+                                                        mean over the clip's 30 frames)
     h_enc, c_enc = EncoderLSTM(x_1..x_30)              (512 units)
     DecoderLSTM starts from (h_enc, c_enc) and reads <bos> w_1 .. w_{m-1}; a linear softmax
     layer over the vocabulary predicts w_1 .. w_m, w_m = <eoc>, m <= 30.
@@ -57,6 +59,11 @@ class CaptionConfig:
     # (None: not recorded), the ImageNet weights otherwise (None: a seeded random initialisation)
     backbone: str = "ours"
     backbone_sha256: str | None = None
+    # F(I_t) minus its mean over the clip's T frames before the projection: what stays the same
+    # through a clip (the table top, the light, the camera's view of the scene) drops out of
+    # the frame input, what changes (the hand and the object it carries) is left; the VDM
+    # features are not centred (configs/cnet_centred.yaml; docs/results.md)
+    centre_frames: bool = False
 
     def __post_init__(self):
         if self.backbone not in BACKBONES:
@@ -149,6 +156,8 @@ class CNet(nn.Module):
         if frame_features.ndim != 3 or frame_features.shape[-1] != c.frame_feature_dim:
             raise ValueError(f"frame_features must be (B, T, {c.frame_feature_dim}), "
                              f"got {tuple(frame_features.shape)}")
+        if c.centre_frames:
+            frame_features = frame_features - frame_features.mean(dim=1, keepdim=True)  # (B, T, D_f)
         x = self.frame_proj(frame_features)  # (B, T, hidden/2) or (B, T, hidden)
         if c.use_vdm:
             if vdm_features is None:
