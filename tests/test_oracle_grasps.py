@@ -7,7 +7,7 @@ from pydrake.systems.framework import DiagramBuilder
 from systems.oracle_grasps import OracleGraspSystem
 from systems.station import make_station, object_labels
 from v2c_drake import labels
-from v2c_drake.planning.grasp_pose import CameraModel
+from v2c_drake.planning.grasp_pose import CameraModel, world_to_pixel
 from v2c_drake.scenario import resolve_placements
 
 
@@ -26,13 +26,10 @@ def test_oracle_grasps_label_and_locate_every_object(four_blocks):
 
     assert sorted(g.label for g in grasps) == sorted(p.category for p in placements)
     camera = CameraModel.from_config(scenario.cameras["robot_camera"])
-    X_CW = camera.X_WC.inverse()
     for placement in placements:
         grasp = next(g for g in grasps if g.label == placement.category)
         top = labels.category(placement.category).height
-        p_C = X_CW @ np.array([placement.x, placement.y, top])
-        u = camera.fx * p_C[0] / p_C[2] + camera.cx
-        v = camera.fy * p_C[1] / p_C[2] + camera.cy
+        u, v, _ = world_to_pixel(np.array([placement.x, placement.y, top]), camera)
         # The top face's centre, within the few pixels that the visible side faces add.
         assert np.hypot(grasp.x - u, grasp.y - v) < 6.0, placement.category
         # A 5 cm block seen from about 0.8 m is about 27 pixels across.

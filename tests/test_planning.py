@@ -12,7 +12,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from systems.station import make_control_plant
 from v2c_drake.gnet.grasp import Grasp, find_clusters
 from v2c_drake.planning.grasp_pose import (CameraModel, GraspPose, grasp_to_pose, pixel_to_world,
-                                           top_down_rotation)
+                                           top_down_rotation, world_to_pixel)
 from v2c_drake.planning.ik import CLEARANCE_POINTS, ArmIk
 from v2c_drake.planning.plan import (PlanConfig, PlanningFailure, pick_keyframes, place_keyframes,
                                      plan_keyframes)
@@ -33,12 +33,6 @@ def ik(scenario):
 @pytest.fixture(scope="module")
 def camera(scenario):
     return CameraModel.from_config(scenario.cameras["robot_camera"])
-
-
-def project(p_W, camera):
-    """World point -> (u, v, depth), the inverse of pixel_to_world."""
-    p_C = camera.X_WC.inverse() @ np.asarray(p_W, dtype=float)
-    return (camera.fx * p_C[0] / p_C[2] + camera.cx, camera.fy * p_C[1] / p_C[2] + camera.cy, p_C[2])
 
 
 def synthetic_depth(camera, box_centre, box_yaw, box_size, box_height):
@@ -67,7 +61,7 @@ def test_camera_model_matches_the_scenario_camera(camera):
     down = pixel_to_world(camera.cx, camera.cy + 100, 0.85, camera)
     assert right[1] < -0.1 and abs(right[0] - 0.52) < 1e-9
     assert down[0] < 0.42 and abs(down[1]) < 1e-9
-    u, v, d = project([0.6, -0.2, 0.05], camera)
+    u, v, d = world_to_pixel([0.6, -0.2, 0.05], camera)
     np.testing.assert_allclose(pixel_to_world(u, v, d, camera), [0.6, -0.2, 0.05], atol=1e-9)
 
 
@@ -78,7 +72,7 @@ def silhouette_grasp(camera, centre, yaw, size, height):
     corners = [[centre[0] + c * a - s * b, centre[1] + s * a + c * b, z]
                for a in (-size[0] / 2, size[0] / 2) for b in (-size[1] / 2, size[1] / 2)
                for z in (0.0, height)]
-    uv = np.array([project(p, camera)[:2] for p in corners], dtype=np.float32)
+    uv = np.array([world_to_pixel(p, camera)[:2] for p in corners], dtype=np.float32)
     mask = np.zeros((camera.height, camera.width), np.uint8)
     cv2.fillConvexPoly(mask, np.round(cv2.convexHull(uv)).astype(np.int32), 1)
     (grasp,) = [c.grasp for c in find_clusters(mask)]
@@ -94,7 +88,7 @@ def test_grasp_pose_from_the_silhouette_and_depth_with_holes(camera, centre, siz
     meets the object's top (for the tall box 1.25 cm towards the camera's axis)."""
     yaw = math.radians(25)
     depth = synthetic_depth(camera, centre, yaw, size, box_height=height)
-    u, v, _ = project([*centre, height], camera)
+    u, v, _ = world_to_pixel([*centre, height], camera)
     depth[int(v) - 3:int(v) + 3, int(u) - 3:int(u) + 3] = np.nan  # holes: no return
     depth[int(v) + 5, :] = np.inf
     depth[int(v) - 6, :] = 0.0

@@ -20,7 +20,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.cnet.maskers import ROBOT_IMAGE, dataset_scale
 from v2c_drake.gnet.augment import blur_draws, colour_gains, held_out_table_colours, repaint_draws
 from v2c_drake.gnet.model import GNetConfig
-from v2c_drake.planning.grasp_pose import CameraModel, depth_for_height, pixel_to_world
+from v2c_drake.planning.grasp_pose import CameraModel, depth_for_height, pixel_to_world, world_to_pixel
 from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone, training_glove
@@ -163,9 +163,8 @@ def test_the_moved_demo_camera_turns_back_to_the_table_it_filmed():
         X_WC = S.moved_camera(rng, X_WB, S.DemoCameraShift())
         tilt = np.degrees(np.arccos(np.clip(X_WC.rotation().matrix()[:, 2] @ X_WB.rotation().matrix()[:, 2], -1, 1)))
         assert 10.0 - 1e-6 <= tilt <= 20.0 + 1e-6
-        p_C = X_WC.inverse() @ p_WCentre
-        u, v = camera.fx * p_C[0] / p_C[2] + camera.cx, camera.fy * p_C[1] / p_C[2] + camera.cy
-        assert p_C[2] > 0 and 0.15 * camera.width < u < 0.85 * camera.width and 0.15 * camera.height < v < 0.85 * camera.height
+        u, v, depth = world_to_pixel(p_WCentre, dataclasses.replace(camera, X_WC=X_WC))
+        assert depth > 0 and 0.15 * camera.width < u < 0.85 * camera.width and 0.15 * camera.height < v < 0.85 * camera.height
 
 
 def test_each_demo_shift_changes_what_it_names_and_nothing_else():

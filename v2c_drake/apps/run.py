@@ -30,7 +30,7 @@ from v2c_drake.commands import CommandError, Idle, PickPlace, parse, task_for
 from v2c_drake.io import write_text_atomic
 from v2c_drake.paths import resolve
 from v2c_drake.placement import judge_placement
-from v2c_drake.planning.grasp_pose import CameraModel, grasp_height, top_down_rotation
+from v2c_drake.planning.grasp_pose import CameraModel, grasp_height, top_down_rotation, world_to_pixel
 from v2c_drake.planning.ik import ArmIk
 from v2c_drake.scenario import ROBOT_CAMERA, Scenario, resolve_placements
 from v2c_drake.shifts import SHIFTS, TRAINING
@@ -135,9 +135,8 @@ def why_not_seen(scenario: Scenario, category: str) -> str:
                                        p_WG), q_home).success for a in (0.0, math.pi / 2)):
         return f"{where} is beyond the arm's reach"
     camera = CameraModel.from_config(scenario.cameras[ROBOT_CAMERA])
-    p_C = camera.X_WC.inverse() @ np.array([placement.x, placement.y, height / 2])
-    u, v = camera.fx * p_C[0] / p_C[2] + camera.cx, camera.fy * p_C[1] / p_C[2] + camera.cy
-    if not (p_C[2] > 0 and 0 <= u < camera.width and 0 <= v < camera.height):
+    u, v, depth = world_to_pixel(np.array([placement.x, placement.y, height / 2]), camera)
+    if not (depth > 0 and 0 <= u < camera.width and 0 <= v < camera.height):
         return f"{where} is outside the robot camera's view"
     return f"the grasp detector did not find {where}"
 

@@ -64,6 +64,14 @@ def pixel_to_world(u: float, v: float, depth_m: float, camera: CameraModel) -> n
     return camera.X_WC @ p_C
 
 
+def world_to_pixel(p_W: np.ndarray, camera: CameraModel) -> tuple[float, float, float]:
+    """(u, v, depth): the pixel (column, row) where the world point ``p_W`` (m) is seen and its
+    depth along C's z (m; <= 0 behind the camera), the inverse of ``pixel_to_world``."""
+    p_C = camera.X_WC.inverse() @ np.asarray(p_W, dtype=float)
+    return (float(camera.fx * p_C[0] / p_C[2] + camera.cx), float(camera.fy * p_C[1] / p_C[2] + camera.cy),
+            float(p_C[2]))
+
+
 def depth_for_height(u: float, v: float, z_W: float, camera: CameraModel) -> float:
     """The depth along C's z (m) at which the ray through pixel (u, v) meets the plane z = z_W."""
     ray_W = camera.X_WC.rotation() @ np.array([(u - camera.cx) / camera.fx,
