@@ -10,7 +10,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
 from v2c_drake.gnet.colour_mask import classifier_input, colour_mask, crop_box, mask_box
 from v2c_drake.gnet.grasp import Grasp, merge_touching_pieces
-from v2c_drake.gnet.height_map import table_height_map
+from v2c_drake.gnet.height_map import fill_holes, table_height_map
 from v2c_drake.gnet.model import Detection, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNet, SegNetConfig
 from v2c_drake.gnet.upsample import full_size_segmentation
@@ -160,6 +160,30 @@ def test_table_height_map_follows_a_tilted_table():
     height = table_height_map(depth)
     assert height[50, 50] == pytest.approx(0.05, abs=1e-3)
     assert np.abs(height[100:, 100:]).max() < 1e-3 and (height[0:5, 0:5] == 0).all()
+
+
+def test_depth_holes_are_filled_from_the_surface_around_them_before_the_height_map():
+    # a camera 0.8 m above the table, a 5 cm block at rows and columns 40-59, and the holes a
+    # depth camera leaves: one inside the block, one across its left edge, one too wide to fill
+    depth = np.full((120, 160), 0.8, np.float32)
+    depth[40:60, 40:60] = 0.75
+    holed = depth.copy()
+    holed[47:53, 47:53] = 0  # inside the block
+    holed[40:60, 39:42] = 0  # across the block's left edge
+    holed[80:120, 100:160] = 0  # 40 px wide on the table
+    filled = fill_holes(holed, reach_px=12)
+    assert (holed[47:53, 47:53] == 0).all()  # the input is left as it is
+    assert filled[47:53, 47:53] == pytest.approx(0.75)  # the block's surface, not the table
+    # the edge's hole is split between the two sides (the silhouette neither grows nor shrinks
+    # by more than a pixel): the table's column beside the table, the block's beside the block
+    assert filled[41:59, 39] == pytest.approx(0.8) and filled[41:59, 41] == pytest.approx(0.75)
+    assert filled[80:92, 100:160] == pytest.approx(0.8) and filled[100, 130] == 0
+    # GNet's depth channel: the block whole, as without the holes
+    rgb = np.zeros((120, 160, 3), np.uint8)
+    channel = preprocess(rgb, holed, input="rgbd", resolution=None)[3].numpy()
+    whole = preprocess(rgb, depth, input="rgbd", resolution=None)[3].numpy()
+    assert channel[41:59, 41:60] == pytest.approx(0.05 / 0.15, abs=1e-3)
+    assert channel[:70, 42:] == pytest.approx(whole[:70, 42:], abs=1e-6)
 
 
 def test_config():

@@ -5,16 +5,42 @@ table; the height above the table plane makes a 5 cm block a third of the channe
 whatever the camera's height, which is what finds an orange block or a kiwi on a brown table that
 colour misses. (The planner, which knows the camera's pose, measures heights in the world frame:
 ``planning.grasp_pose``.)
+
+A depth camera leaves holes (no return) along the edges of objects and in patches; read as height
+0 they cut an object's silhouette apart, and a few more than the training images have break
+objects into pieces GNet no longer finds (the ``noise`` shift). ``fill_holes`` fills them from
+their neighbours first, as depth pipelines do (GR-ConvNet's inpaints them).
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 HEIGHT_SCALE_M = 0.15  # heights above the table in metres are divided by this (clipped to [0, 1])
 TABLE_START_M = 0.03  # the first table fit uses the pixels within this of the median depth
 TABLE_INLIER_M = 0.01  # and the later ones those within this of the last fit
 FIT_STRIDE = 4  # the fits use every 4th pixel of every 4th row
+HOLE_FILL_PX = 12  # ``fill_holes`` reaches this many pixels into a hole from its rim
+
+
+def fill_holes(depth: np.ndarray, reach_px: int = HOLE_FILL_PX) -> np.ndarray:
+    """``depth`` (HxW float32 metres, 0 = hole) with each hole pixel within ``reach_px`` pixels
+    (8-connected steps) of a valid one filled, one ring of pixels at a time from the hole's rim
+    inwards, with the farthest depth among its filled neighbours: each pixel takes the surface
+    nearest to it, the farther one where two are as near. A hole inside an object takes the
+    object's depth; one across an object's edge is split between the object and the table, so
+    the silhouette keeps its place. Holes wider than 2 ``reach_px`` keep 0 at their centre. A
+    copy; ``depth`` is left as it is."""
+    depth = np.array(depth, np.float32)
+    ring = np.ones((3, 3), np.uint8)
+    for _ in range(reach_px):
+        holes = depth <= 0
+        if not holes.any():
+            break
+        farthest = cv2.dilate(depth, ring)  # (H, W) the farthest neighbour; holes (0) never win
+        depth[holes] = farthest[holes]
+    return depth
 
 
 def table_height_map(depth: np.ndarray) -> np.ndarray:

@@ -6,7 +6,8 @@ Units and conventions a caller must know:
 - Camera images arrive at full size (the paper's 360x480): rgb HxWx3 uint8, depth HxW float32
   metres. ``preprocess`` turns them into the network's input, (C, h, w) float32 at
   ``GNetConfig.resolution`` (h, w): rgb / 255, then (for "rgbd") the height above the table,
-  ``table_height_map``, / 0.15 m clipped to [0, 1], holes (0, negative, NaN, inf) = 0. RGB is
+  ``table_height_map`` of the depth with its holes (0, negative, NaN, inf) filled from their
+  neighbours (``fill_holes``), / 0.15 m clipped to [0, 1], holes left unfilled = 0. RGB is
   resized with area averaging, depth with nearest neighbour (so holes do not smear into
   surfaces). Raw depth (the paper's channel) varies by a few hundredths of its range between a
   block and the table; the height map makes a 5 cm block a third of it, whatever the camera's
@@ -46,7 +47,7 @@ from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
 from v2c_drake.gnet.colour_mask import classifier_input, colour_mask
 from v2c_drake.gnet.grasp import (Cluster, Grasp, find_clusters, find_clusters_by_label,
                                   merge_touching_pieces, scaled_min_cluster_pixels)
-from v2c_drake.gnet.height_map import HEIGHT_SCALE_M, table_height_map
+from v2c_drake.gnet.height_map import HEIGHT_SCALE_M, fill_holes, table_height_map
 from v2c_drake.gnet.segnet import SegNet, SegNetConfig
 from v2c_drake.gnet.upsample import full_size_segmentation
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
@@ -110,8 +111,8 @@ def preprocess(
     """Camera image -> network input (C, h, w) float32 in [0, 1]; the one way to do it.
 
     ``rgb``: HxWx3 uint8. ``depth``: HxW float metres (needed for "rgbd", ignored for "rgb").
-    Channels: R, G, B = rgb / 255, then D = ``table_height_map(depth)`` / 0.15 m clipped to
-    [0, 1], holes 0.
+    Channels: R, G, B = rgb / 255, then D = ``table_height_map(fill_holes(depth))`` / 0.15 m
+    clipped to [0, 1], holes too wide to fill 0.
     ``resolution``: (h, w) to resize to, or None to keep HxW.
     """
     rgb = np.asarray(rgb)
@@ -129,7 +130,7 @@ def preprocess(
         depth = np.asarray(depth, dtype=np.float32)
         if depth.shape != (H, W):
             raise ValueError(f"depth {depth.shape} and rgb {(H, W)} differ in size")
-        depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+        depth = fill_holes(np.where(np.isfinite(depth) & (depth > 0), depth, 0.0))
         if resize:
             depth = cv2.resize(depth, (w, h), interpolation=cv2.INTER_NEAREST)
         d = np.clip(table_height_map(depth) / HEIGHT_SCALE_M, 0.0, 1.0).astype(np.float32)
