@@ -228,6 +228,41 @@ def test_detect_at_full_size_and_per_category():
     assert all(0 <= g.x < 256 and 0 <= g.y < 192 and g.label in CATEGORY_NAMES for g in det.grasps)
 
 
+def _constant_gnet(num_classes: int, segmentation_bias: dict[str, float], classifier_probs: dict[str, float]) -> GNet:
+    """A GNet-RGB whose segmentation logits (background 0, the named categories their bias,
+    others -8) and classifier probabilities are the same whatever the image."""
+    model = GNet(GNetConfig(input="rgb", segnet=SegNetConfig(in_channels=3, widths=(8, 16), convs_per_stage=(1, 1),
+                                                             num_classes=num_classes),
+                            classifier=TINY.classifier, resolution=(48, 64), split_by_category=num_classes == 18))
+    with torch.no_grad():
+        head = model.segnet.classifier
+        head.weight.zero_()
+        head.bias.fill_(-8.0)
+        head.bias[0] = 0.0
+        for name, bias in segmentation_bias.items():
+            head.bias[CATEGORY_NAMES.index(name) + 1 if num_classes == 18 else 1] = bias
+        last = model.classifier.head[-1]
+        last.weight.zero_()
+        last.bias.fill_(-30.0)
+        for name, p in classifier_probs.items():
+            last.bias[CATEGORY_NAMES.index(name)] = math.log(p)
+    return model.eval()
+
+
+def test_the_label_is_the_classifier_times_the_segmentation_where_the_segmentation_has_categories():
+    rgb = np.full((48, 64, 3), 120, np.uint8)
+    classifier = {"lemon": 0.6, "yellow_block": 0.4}  # alone, the classifier says lemon
+    per_category = _constant_gnet(18, {"yellow_block": 3.0, "lemon": 1.0}, classifier)
+    (grasp,) = per_category.detect(rgb).grasps  # every pixel an object: one cluster
+    p_seg = np.exp([3.0, 1.0]) / np.exp([3.0, 1.0]).sum()  # yellow_block, lemon (the others ~e-5)
+    product = np.array([0.4, 0.6]) * p_seg
+    assert grasp.label == "yellow_block"
+    assert grasp.score == pytest.approx(product[0] / product.sum(), abs=1e-3)
+    binary = _constant_gnet(2, {"object": 3.0}, classifier)  # no categories: the classifier alone
+    (grasp,) = binary.detect(rgb).grasps
+    assert grasp.label == "lemon" and grasp.score == pytest.approx(0.6, abs=1e-6)
+
+
 def test_loss_without_crops():
     model = GNet(TINY)
     rgb, depth, labels = scene(0)
