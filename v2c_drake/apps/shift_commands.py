@@ -9,7 +9,7 @@ from v2c_drake.parallel import check_workers, parse_shard
 
 # Measured at the default sizes on the reference machine's 2 cores (docs/design.md, "Distribution
 # shifts"): the 26 steps took 18 minutes.
-TIME_HELP = "at the default sizes the suite takes about 20 minutes on 2 cores (--workers 2)"
+TIME_HELP = "at the default sizes the suite takes about 40 minutes on 2 cores (--workers 2)"
 
 
 def _eval_shifts(args: argparse.Namespace) -> None:

@@ -46,8 +46,8 @@ class SuiteSize:
 
     images: int = 100
     grasp_trials: int = 24
-    clips: int = 30
-    tasks: int = 8
+    clips: int = 60
+    tasks: int = 24
     seed: int = 0
 
 
