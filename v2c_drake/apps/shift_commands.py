@@ -8,7 +8,7 @@ from v2c_drake.apps.arguments import add_device_argument, output_file, output_fo
 from v2c_drake.parallel import check_workers, parse_shard
 
 # Measured at the default sizes on the reference machine's 2 cores (docs/design.md, "Distribution
-# shifts"): the 26 steps took 18 minutes.
+# shifts"): the 26 steps took 36 minutes.
 TIME_HELP = "at the default sizes the suite takes about 40 minutes on 2 cores (--workers 2)"
 
 
