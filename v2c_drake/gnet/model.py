@@ -25,7 +25,8 @@ Units and conventions a caller must know:
   touching pieces with the same label are merged again (``merge_touching_pieces``).
 - A grasp's label and score: with 2 classes the classifier's (softmax probability); with 18 the
   category of the largest product of the classifier's softmax and the cluster's category
-  probabilities from the segmentation (``segment``), normalised (score: that product's share).
+  probabilities from the segmentation (``cluster_categories``), normalised (score: that
+  product's share).
 - The object mask is where the probability of "background" is under 1/2 (for 2 classes, the
   argmax); with 18 classes each object pixel then takes its most likely category. (A plain
   argmax over 18 classes leaves pixels whose object probability is split among categories as
@@ -155,6 +156,21 @@ def segmentation_target(
     return torch.from_numpy(target.astype(np.int64))
 
 
+def cluster_categories(logits: torch.Tensor, clusters: list[Cluster]) -> torch.Tensor:
+    """Each cluster's category probabilities (N, 17) from 18-class segmentation logits (18, h, w)
+    and N >= 1 clusters of one full-size image: the softmax over the 17 categories averaged over
+    the cluster's pixels (each read at its nearest network-resolution pixel), normalised."""
+    H, W = clusters[0].mask.shape
+    h, w = logits.shape[1:]
+    categories = logits.softmax(0)[1:]  # (17, h, w)
+    means = []
+    for c in clusters:
+        rows, cols = np.nonzero(c.mask)  # full-size pixels -> their network-resolution pixel
+        means.append(categories[:, torch.from_numpy(rows * h // H), torch.from_numpy(cols * w // W)].mean(1))
+    probs = torch.stack(means)  # (N, 17)
+    return probs / probs.sum(1, keepdim=True)
+
+
 @dataclass(frozen=True)
 class Detection:
     """What GNet finds in one image, all at the image's full size.
@@ -221,14 +237,15 @@ class GNet(nn.Module):
             self.train(was_training)
 
     @torch.no_grad()
-    def segment(self, rgb: np.ndarray, depth: np.ndarray | None = None
-                ) -> tuple[np.ndarray, list[Cluster], torch.Tensor | None]:
-        """The object mask (HxW bool) of one image, its clusters (noise dropped), at the image's
-        full size, and (18 classes; None for 2) each cluster's category probabilities (N, 17):
-        the segmentation's softmax over the 17 categories averaged over the cluster's pixels
-        (each read at its nearest network-resolution pixel) and normalised to sum to 1. rgb
-        HxWx3 uint8, depth HxW float32 metres (None for "rgb"). Runs in eval mode (the module's
-        training flag is restored afterwards)."""
+    def segment(self, rgb: np.ndarray, depth: np.ndarray | None = None) -> tuple[np.ndarray, list[Cluster]]:
+        """The object mask (HxW bool) of one image and its clusters (noise dropped), at the
+        image's full size; rgb HxWx3 uint8, depth HxW float32 metres (None for "rgb"). Runs in
+        eval mode (the module's training flag is restored afterwards)."""
+        object_mask, clusters, _ = self._segment(rgb, depth)
+        return object_mask, clusters
+
+    def _segment(self, rgb: np.ndarray, depth: np.ndarray | None) -> tuple[np.ndarray, list[Cluster], torch.Tensor]:
+        """``segment``'s mask and clusters, and the segmentation logits (K, h, w) they came from."""
         with self._evaluating():
             H, W = rgb.shape[:2]
             x = self.preprocess(rgb, depth)[None]  # (1, C, h, w)
@@ -236,19 +253,8 @@ class GNet(nn.Module):
             object_mask, category = full_size_segmentation(logits, (H, W))  # P(some object) > 1/2
             min_px = scaled_min_cluster_pixels(H, W)
             if self.config.split_by_category:  # each object pixel gets its most likely category
-                clusters = find_clusters_by_label(category, min_px)
-            else:
-                clusters = find_clusters(object_mask, min_px)
-            if not self.config.per_category:
-                return object_mask, clusters, None
-            h, w = logits.shape[1:]
-            categories = logits.softmax(0)[1:]  # (17, h, w)
-            means = []
-            for c in clusters:
-                rows, cols = np.nonzero(c.mask)  # full-size pixels -> their network-resolution pixel
-                means.append(categories[:, torch.from_numpy(rows * h // H), torch.from_numpy(cols * w // W)].mean(1))
-            probs = torch.stack(means) if means else categories.new_zeros((0, NUM_CLASSES))
-            return object_mask, clusters, probs / probs.sum(1, keepdim=True)
+                return object_mask, find_clusters_by_label(category, min_px), logits
+            return object_mask, find_clusters(object_mask, min_px), logits
 
     def crops(self, rgb: np.ndarray, clusters: list[Cluster]) -> torch.Tensor:
         """The classifier's inputs (N, 3, S, S) for the clusters of one rgb image."""
@@ -261,13 +267,13 @@ class GNet(nn.Module):
 
         Runs in eval mode (the module's training flag is restored afterwards).
         """
-        object_mask, clusters, segmentation_probs = self.segment(rgb, depth)
+        object_mask, clusters, logits = self._segment(rgb, depth)
         grasps = []
         if clusters:
             with self._evaluating():
                 log_probs = self.classifier(self.crops(rgb, clusters)).log_softmax(-1)  # (N, 17)
-            if segmentation_probs is not None:  # the two experts' product, normalised
-                log_probs = log_probs + segmentation_probs.clamp_min(1e-12).log()
+            if self.config.per_category:  # the two experts' product, normalised
+                log_probs = log_probs + cluster_categories(logits, clusters).clamp_min(1e-12).log()
             scores, classes = log_probs.softmax(-1).max(-1)  # (N,), (N,)
             labelled = [(c, CATEGORY_NAMES[k], float(s)) for c, k, s in zip(clusters, classes.tolist(), scores.tolist())]
             if self.config.split_by_category:

@@ -516,7 +516,7 @@ def cluster_crops(model: GNet, data: str | pathlib.Path, split: str = "train", m
         ex = Example(root, index)
         objects = {o["instance"]: o for o in ex.visible_objects()}
         with cpu_interface(model.segnet):
-            _, clusters, _ = model.segment(ex.rgb, ex.depth if model.config.input == "rgbd" else None)
+            _, clusters = model.segment(ex.rgb, ex.depth if model.config.input == "rgbd" else None)
         masks, names = [], []
         for c in clusters:
             ids, counts = np.unique(ex.instances[c.mask], return_counts=True)
