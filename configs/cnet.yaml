@@ -1,10 +1,11 @@
 # CNet, models/weights/cnet.pt: how it was made (docs/results.md, "How the shipped weights were
 # made"; 20 epochs after the frame encoder, configs/frame_encoder.yaml). `v2c train cnet
-# --config configs/cnet.yaml --data data/demos` runs it again; a flag on the command line
-# overrides the value here. These values are also the defaults of `v2c train cnet`
+# --config configs/cnet.yaml --data data/demos data/demos_wide` runs it again; a flag on the
+# command line overrides the value here. These values are also the defaults of `v2c train cnet`
 # (cnet.train.CaptionRecipe).
 
-data: v2c data demos --out data/demos --clips 4000 --seed 0  # the data set it assumes
+# the two sets it assumes, the station's and the wide one (`--data data/demos data/demos_wide`)
+data: v2c data demos --out data/demos --clips 4000 --seed 0; v2c data demos --out data/demos_wide --clips 4000 --seed 1 --ranges wide
 
 model: {frame_feature_dim: 512, vdm_feature_dim: 1024, use_vdm: true, hidden: 512, num_frames: 30,
         max_words: 30, vocab_size: 29, word_embed: 256, dropout: 0.2}

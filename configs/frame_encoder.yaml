@@ -1,10 +1,11 @@
 # The frame encoder, models/weights/frame_encoder.pt: how it was made (docs/results.md, "How the
-# shipped weights were made"; 978 s, final loss 0.449). `v2c train encoder --config
-# configs/frame_encoder.yaml --data data/demos` runs it again; a flag on the command line
-# overrides the value here. These values are also the defaults of `v2c train encoder`
+# shipped weights were made"; 986 s, final loss 0.575). `v2c train encoder --config
+# configs/frame_encoder.yaml --data data/demos data/demos_wide` runs it again; a flag on the
+# command line overrides the value here. These values are also the defaults of `v2c train encoder`
 # (cnet.train.EncoderRecipe).
 
-data: v2c data demos --out data/demos --clips 4000 --seed 0  # the data set it assumes
+# the two sets it assumes, the station's and the wide one (`--data data/demos data/demos_wide`)
+data: v2c data demos --out data/demos --clips 4000 --seed 0; v2c data demos --out data/demos_wide --clips 4000 --seed 1 --ranges wide
 
 model: {input_size: 80, widths: [8, 16, 32, 64], feature_dim: 512, num_classes: 56}
 masker: gnet  # VDM views cut with GNet-RGB's masks (models/weights/gnet_rgb.pt)

@@ -100,6 +100,21 @@ def test_train_cnet_reads_the_recipe_and_flags_override_it(tiny, capsys):
     assert (saved["recipe"]["epochs"], saved["recipe"]["masker"], saved["recipe"]["grad_clip"]) == (1, "ground_truth", 5.0)
 
 
+def test_train_cnet_joins_the_training_splits_of_several_folders(tiny, tmp_path, capsys):
+    data, encoder, root = tiny
+    wide = tmp_path / "wide"
+    generate_demos(wide, 3, SEED, progress=False, ranges="wide")  # clips 0 and 2 train here too
+    out = tmp_path / "cnet.pt"
+    assert main(["train", "cnet", "--data", str(data), str(wide), "--out", str(out), "--encoder", str(encoder),
+                 "--masker", "ground_truth", "--epochs", "1"]) == 0
+    assert "cnet: 4 training clips, 1 epochs" in capsys.readouterr().out
+    assert (wide / "features_ground_truth.pt").is_file()
+    # the frame encoder too: 11 samples a clip (3 frames, 2 views in 4 orientations)
+    assert main(["train", "encoder", "--data", str(data), str(wide), "--out", str(tmp_path / "encoder.pt"),
+                 "--masker", "ground_truth", "--epochs", "1"]) == 0
+    assert "Frame encoder: 44 samples, 1 epochs" in capsys.readouterr().out
+
+
 def test_cnet_map_trains_on_the_whole_vdm_and_is_evaluated_as_cnet_map(tiny, capsys):
     data, encoder, root = tiny
     out = root / "cnet_map.pt"

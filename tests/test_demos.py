@@ -11,6 +11,7 @@ from v2c_drake.cnet.vdm import video_difference_map
 from v2c_drake.commands import parse
 from v2c_drake.data.demo_clips import instance_masks, load_split
 from v2c_drake.gnet.colour_mask import colour_mask
+from v2c_drake.errors import InputError
 from v2c_drake.synth.demos import generate_demos
 from v2c_drake.video import read_video
 
@@ -102,10 +103,19 @@ def test_two_workers_write_what_one_process_wrote(dataset, tmp_path):
     ["data", "demos", "--out", "X", "--clips", "2", "--shard", "2/2"],
     ["data", "demos", "--out", "X", "--clips", "2", "--shard", "one"],
     ["data", "demos", "--out", "X", "--clips", "2", "--workers", "0"],
+    ["data", "demos", "--out", "X", "--clips", "2", "--ranges", "sideways"],
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, tmp_path, capsys):
     argv = [a if a != "X" else str(tmp_path / "d") for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and ("--shard" in err or "--workers" in err)
+    assert len(err.strip().splitlines()) == 1 and any(flag in err for flag in ("--shard", "--workers", "--ranges"))
     assert not (tmp_path / "d").exists()
+
+
+def test_a_wide_set_is_recorded_and_not_resumed_as_the_station_s(tmp_path):
+    generate_demos(tmp_path, 1, SEED, progress=False, ranges="wide")
+    assert json.loads((tmp_path / "clips" / "demo_00000.json").read_text())["ranges"] == "wide"
+    with pytest.raises(InputError, match="'wide' ranges"):
+        generate_demos(tmp_path, 2, SEED, progress=False)
+    assert not (tmp_path / "clips" / "demo_00001.json").exists()

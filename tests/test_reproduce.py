@@ -11,7 +11,7 @@ from v2c_drake.apps import cli, reproduce
 def test_every_step_is_a_v2c_command_line(tmp_path):
     for sizes in (reproduce.Sizes(), reproduce.QUICK):
         plan = reproduce.steps(tmp_path, sizes)
-        assert [s.name for s in plan][:2] == ["data_gnet", "data_demos"]
+        assert [s.name for s in plan][:3] == ["data_gnet", "data_demos", "data_demos_wide"]
         assert [s.name for s in plan][-2:] == ["eval_tasks", "eval_shifts"]
         for step in plan:
             args = cli.make_parser().parse_args(step.argv)
@@ -29,6 +29,13 @@ def test_the_networks_train_and_evaluate_on_the_device_asked_for(tmp_path):
     for name in ("train_encoder", "train_cnet", "train_v2c", "eval_caption"):
         argv = next(s.argv for s in plan if s.name == name)
         assert argv[argv.index("--masker-weights") + 1] == str(tmp_path / "weights" / "gnet_rgb.pt")
+    # they train on the station's clips and the wide ones, and are evaluated on the station's
+    data = tmp_path / "data"
+    for name in ("train_encoder", "train_cnet", "train_v2c"):
+        argv = next(s.argv for s in plan if s.name == name)
+        assert argv[argv.index("--data") + 1:argv.index("--data") + 3] == [str(data / "demos"), str(data / "demos_wide")]
+    argv = next(s.argv for s in plan if s.name == "eval_caption")
+    assert argv[argv.index("--data") + 1] == str(data / "demos")
 
 
 def test_the_first_steps_run_and_are_not_run_twice(tmp_path, capsys):

@@ -39,7 +39,8 @@ def _camera_offsets(rng, shift):
     return np.array(out)
 
 
-def test_training_never_draws_a_held_out_value():
+@pytest.mark.parametrize("T", list(S.DEMO_RANGES.values()), ids=list(S.DEMO_RANGES))
+def test_training_never_draws_a_held_out_value(T):
     rng = np.random.default_rng(0)
     # camera: the held-out move leaves the training jitter box on some axis, every draw
     robot = _camera_offsets(rng, S.CameraShift())
@@ -183,11 +184,8 @@ def test_each_demo_shift_changes_what_it_names_and_nothing_else():
     assert both.num_frames == demos.sample_demo(0, 3, camera, ("speed",)).num_frames
 
 
-# wider demonstration ranges than the shipped set's, every look the generator can draw switched on
-WIDE = dataclasses.replace(T, demo_camera_jitter_m=0.06, demo_camera_jitter_deg=6.0,
-                           demo_light_intensity=(0.65, 1.5), demo_light_slope=1.0, demo_light_tint=0.3,
-                           glove_probability=0.3, demo_training_table_probability=0.6,
-                           demo_blur_probability=0.5)
+# the wide demonstration ranges (`v2c data demos --ranges wide`): every look the generator can draw
+WIDE = S.WIDE_DEMOS
 
 
 SKINS = np.array([skin_tone(np.random.default_rng(i))[:3] for i in range(DRAWS)])
@@ -198,20 +196,21 @@ def _gloved(spec) -> bool:
     return np.linalg.norm(SKINS - spec.skin_rgba[:3], axis=1).min() > 0.1
 
 
-def test_the_shipped_demonstrations_draw_no_glove_training_table_or_blur():
+def test_the_station_s_demonstrations_draw_no_glove_training_table_or_blur():
     camera = demos.demo_camera()
     specs = [demos.sample_demo(0, i, camera) for i in range(100)]
     assert not any(_gloved(s) or s.table_seed is not None or s.blur is not None for s in specs)
 
 
-def test_wider_demonstrations_draw_every_variation_inside_its_range_and_the_rest_unchanged(monkeypatch):
+def test_the_wide_ranges_draw_every_variation_inside_its_range_and_the_rest_unchanged():
     camera = demos.demo_camera()
-    shipped = [demos.sample_demo(0, i, camera) for i in range(400)]
-    monkeypatch.setattr(demos, "TRAINING", WIDE)
-    specs = [demos.sample_demo(0, i, camera) for i in range(400)]
-    assert [(s.command, s.placements, s.num_frames) for s in specs] == \
-        [(s.command, s.placements, s.num_frames) for s in shipped]  # the looks are drawn after the rest
-    assert 0.2 < np.mean([_gloved(s) for s in specs]) < 0.4  # glove_probability 0.3
+    station = [demos.sample_demo(0, i, camera) for i in range(400)]
+    specs = [demos.sample_demo(0, i, camera, ranges="wide") for i in range(400)]
+    for s, w in zip(station, specs):  # the same scene, command, timing and hand motion
+        assert (s.command, s.placements, s.moved, s.target, s.num_frames, s.place_offset, s.hover) == \
+            (w.command, w.placements, w.moved, w.target, w.num_frames, w.place_offset, w.hover)
+        assert len(s.lights) == len(w.lights) and (s.ranges, w.ranges) == ("station", "wide")
+    assert 0.4 < np.mean([_gloved(s) for s in specs]) < 0.6  # glove_probability 0.5
     assert 0.5 < np.mean([s.table_seed is not None for s in specs]) < 0.7  # 0.6
     blurs = [s.blur for s in specs if s.blur is not None]
     assert 0.4 < len(blurs) / len(specs) < 0.6  # 0.5

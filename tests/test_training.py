@@ -12,7 +12,7 @@ import torch
 from v2c_drake import training
 from v2c_drake.cnet.backbones import weights_digest
 from v2c_drake.cnet.model import CaptionConfig, CNet, model_config
-from v2c_drake.cnet.train import CaptionRecipe, EncoderRecipe
+from v2c_drake.cnet.train import DEMOS, CaptionRecipe, EncoderRecipe
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import GNet
 from v2c_drake.gnet.train import GNetRecipe, Run, Stage, override
@@ -29,7 +29,7 @@ from v2c_drake.training import (OptimizerConfig, Schedule, ScheduleConfig, load_
     ("frame_encoder", EncoderRecipe, EncoderRecipe()),
     ("cnet", CaptionRecipe, CaptionRecipe()),
     ("v2c", CaptionRecipe, CaptionRecipe(model=model_config("v2c"))),
-    ("cnet_map", CaptionRecipe, CaptionRecipe(model=model_config("cnet_map"))),
+    ("cnet_map", CaptionRecipe, CaptionRecipe(model=model_config("cnet_map"), data=DEMOS)),
 ])
 def test_the_defaults_are_the_shipped_recipes(name, schema, default):
     assert load_recipe(CONFIGS_DIR / f"{name}.yaml", schema) == default

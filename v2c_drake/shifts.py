@@ -131,6 +131,21 @@ class TrainingRanges:
 
 TRAINING = TrainingRanges()
 
+# The caption networks' second training set (`v2c data demos --ranges wide`): the station's
+# demonstrations with every demonstration range widened towards, and still short of, the held-out
+# shifts: the camera jittered twice as far (6 cm, 6 deg per axis; the demo_camera shift moves it
+# 10 cm and tilts it 10-20 deg), lights 0.65-1.45 (the same middle, so the lighting shift's
+# factors stay outside) up to 55 deg from vertical with a tint of up to 0.3, a glove in half the
+# clips, one of GNet's training table tops in 60%, a blur of 2-3 pixels in half. Every field that
+# is not a demonstration's is TRAINING's.
+WIDE_DEMOS = dataclasses.replace(
+    TRAINING, demo_camera_jitter_m=0.06, demo_camera_jitter_deg=6.0, demo_light_intensity=(0.65, 1.45),
+    demo_light_slope=1.0, demo_light_tint=0.3, glove_probability=0.5, demo_training_table_probability=0.6,
+    demo_blur_probability=0.5)
+# `v2c data demos --ranges NAME`: "station" (the default; the evaluation sets and the first
+# training set) or "wide"
+DEMO_RANGES = {"station": TRAINING, "wide": WIDE_DEMOS}
+
 # The figures of `v2c eval shifts`: GNet-RGBD's held-out rectangle and class accuracy, the grasp
 # trials, caption exact and BLEU_4 (CNet and V2C), and the imitation trials (CNet + GNet-RGBD).
 FIGURES = ("gnet", "grasp", "caption", "imitation")

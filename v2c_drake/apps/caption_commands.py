@@ -21,7 +21,8 @@ def _demos(args: argparse.Namespace) -> None:
     from v2c_drake.synth.demos import generate_demos
 
     shard, workers = parse_shard(args.shard), check_workers(args.workers)
-    summary = generate_demos(args.out, args.clips, args.seed, shard, workers=workers, shifts=args.shift)
+    summary = generate_demos(args.out, args.clips, args.seed, shard, workers=workers, shifts=args.shift,
+                             ranges=args.ranges)
     print(f"Rendered {summary.rendered} clips ({summary.skipped} already done) in "
           f"{summary.wall_s:.1f} s ({summary.clips_per_s:.2f} clips/s); "
           f"{args.out}: " + ", ".join(f"{name} {count}" for name, count in summary.splits.items()) + " clips")
@@ -32,7 +33,8 @@ def _train_encoder(args: argparse.Namespace) -> None:
     from v2c_drake.shifts import refuse_shifted
     from v2c_drake.training import is_main_process, load_recipe, with_flags
 
-    refuse_shifted(args.data)
+    for folder in args.data:
+        refuse_shifted(folder)
     config = resolve(args.config) if args.config else CONFIGS_DIR / "frame_encoder.yaml"
     recipe = with_flags(load_recipe(config, EncoderRecipe), epochs=args.epochs, seed=args.seed,
                         masker=args.masker, masker_weights=args.masker_weights)
@@ -50,7 +52,8 @@ def _train_cnet(args: argparse.Namespace) -> None:
     from v2c_drake.shifts import refuse_shifted
     from v2c_drake.training import is_main_process, load_recipe, with_flags
 
-    refuse_shifted(args.data)
+    for folder in args.data:
+        refuse_shifted(folder)
     config = resolve(args.config) if args.config else CONFIGS_DIR / f"{args.model or 'cnet'}.yaml"
     recipe = load_recipe(config, CaptionRecipe)
     model = recipe.model if args.model is None else with_model(recipe.model, args.model)
@@ -120,12 +123,16 @@ def add_commands(data, train, evaluate, commands) -> None:
     demos.add_argument("--shift", type=shift_names("caption"), default=(),
                        help="NAME[,NAME]: render under held-out shifts (demo_camera, lighting, table, noise, "
                             "speed, hand; v2c_drake/shifts.py), for evaluation only (training refuses the set)")
+    demos.add_argument("--ranges", choices=("station", "wide"), default="station",
+                       help="training ranges: station (default; the evaluation sets and the first training "
+                            "set) or wide (the caption networks' second training set; v2c_drake/shifts.py)")
     demos.set_defaults(func=_demos)
 
     encoder = train.add_parser("encoder", help="pre-train the frame encoder on demo frames by a recipe")
     encoder.add_argument("--config", help="recipe file (default: configs/frame_encoder.yaml, the shipped "
                                           "encoder's); the flags below override its values")
-    encoder.add_argument("--data", required=True, help="data set folder (v2c data demos)")
+    encoder.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                         help="data set folders (v2c data demos), their training splits joined")
     encoder.add_argument("--out", type=output_file(".pt"), default="out/frame_encoder.pt",
                          help="weights file (default out/frame_encoder.pt; checkpoint: OUT.ckpt)")
     encoder.add_argument("--epochs", type=positive_int)
@@ -138,7 +145,9 @@ def add_commands(data, train, evaluate, commands) -> None:
     cnet = train.add_parser("cnet", help="train CNet or the V2C baseline on demo clips by a recipe")
     cnet.add_argument("--config", help="recipe file (default: configs/<model>.yaml, the shipped "
                                        "network's); the flags below override its values")
-    cnet.add_argument("--data", required=True, help="data set folder (v2c data demos)")
+    cnet.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                      help="data set folders (v2c data demos), their training splits joined; the first's val "
+                           "split is reported after each epoch")
     cnet.add_argument("--model", choices=MODEL_NAMES, help="cnet (default; the VDM views), cnet_map (the paper's "
                       "whole VDM) or v2c (no VDM); default recipe configs/<model>.yaml")
     cnet.add_argument("--out", type=output_file(".pt"),

@@ -2,7 +2,8 @@
 
 The steps, in order, each one `v2c` command (the same a user types; ``steps`` lists them):
 
-1. the data: ``data gnet`` (5,160 images) and ``data demos`` (4,000 clips);
+1. the data: ``data gnet`` (5,160 images) and ``data demos`` twice (4,000 clips of the station's
+   ranges and 4,000 of the wide ones);
 2. the networks, each from its recipe in ``configs/``: GNet-RGB, GNet-RGBD, the four competing
    grasp detectors, the frame encoder, CNet and V2C, into ``DIR/weights/``;
 3. the evaluations, with those weights: GNet held out (``eval gnet``), Table I (``eval
@@ -70,7 +71,7 @@ def steps(out: pathlib.Path, sizes: Sizes, device: str = "auto") -> list[Step]:
     ``device`` (the simulations of the trials run on the CPU)."""
     data, weights, results = out / "data", out / "weights", out / "results"
     dev = ["--device", device]
-    gnet, demos = data / "gnet", data / "demos"
+    gnet, demos, demos_wide = data / "gnet", data / "demos", data / "demos_wide"
     epochs = [] if sizes.epochs is None else ["--epochs", str(sizes.epochs)]
     classifier = ([] if sizes.classifier_epochs is None
                   else ["--classifier-epochs", str(sizes.classifier_epochs)])
@@ -82,6 +83,8 @@ def steps(out: pathlib.Path, sizes: Sizes, device: str = "auto") -> list[Step]:
                            "--seed", "0"], gnet / "done"),
         Step("data_demos", ["data", "demos", "--out", str(demos), "--clips", str(sizes.clips),
                             "--seed", "0"], demos / "done"),
+        Step("data_demos_wide", ["data", "demos", "--out", str(demos_wide), "--clips", str(sizes.clips),
+                                 "--seed", "1", "--ranges", "wide"], demos_wide / "done"),
         *[Step(f"train_gnet_{kind}", ["train", "gnet", "--config", str(CONFIGS_DIR / f"gnet_{kind}.yaml"),
                                       "--data", str(gnet), "--out", str(w[f"gnet_{kind}"]),
                                       *epochs, *classifier, *dev], w[f"gnet_{kind}"])
@@ -90,11 +93,11 @@ def steps(out: pathlib.Path, sizes: Sizes, device: str = "auto") -> list[Step]:
                                  "--config", str(CONFIGS_DIR / f"{name}.yaml"), "--data", str(gnet),
                                  "--out", str(w[name]), *epochs, *dev], w[name]) for name in DETECTORS],
         Step("train_encoder", ["train", "encoder", "--config", str(CONFIGS_DIR / "frame_encoder.yaml"),
-                               "--data", str(demos), "--out", str(w["frame_encoder"]),
+                               "--data", str(demos), str(demos_wide), "--out", str(w["frame_encoder"]),
                                "--masker-weights", str(w["gnet_rgb"]), *epochs, *dev],
              w["frame_encoder"]),
         *[Step(f"train_{model}", ["train", "cnet", "--config", str(CONFIGS_DIR / f"{model}.yaml"),
-                                  "--data", str(demos), "--encoder", str(w["frame_encoder"]),
+                                  "--data", str(demos), str(demos_wide), "--encoder", str(w["frame_encoder"]),
                                   "--masker-weights", str(w["gnet_rgb"]), "--out", str(w[model]), *epochs, *dev],
              w[model])
           for model in ("cnet", "v2c")],

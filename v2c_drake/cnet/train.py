@@ -70,13 +70,15 @@ IGNORE = -100
 ENCODER_CONFIG = EncoderConfig(input_size=80, widths=(8, 16, 32, 64), feature_dim=512,
                                num_classes=3 * K + 5)
 DEMOS = "v2c data demos --out data/demos --clips 4000 --seed 0"
+# the two sets the frame encoder and the caption networks train on (`--data data/demos data/demos_wide`)
+CAPTION_DATA = DEMOS + "; v2c data demos --out data/demos_wide --clips 4000 --seed 1 --ranges wide"
 
 
 @dataclasses.dataclass
 class EncoderRecipe:
     """How the frame encoder is made. The defaults are the shipped one's, ``configs/frame_encoder.yaml``."""
 
-    data: str = DEMOS  # the set it assumes
+    data: str = CAPTION_DATA  # the sets it assumes
     model: EncoderConfig = dataclasses.field(default_factory=lambda: dataclasses.replace(ENCODER_CONFIG))
     masker: str = "gnet"  # the VDM views' object masks (MASKERS)
     masker_weights: str = repo_relative(SHIPPED_WEIGHTS["gnet_rgb"])  # GNet-RGB's, for the "gnet" masker
@@ -100,7 +102,7 @@ class CaptionRecipe:
     """How CNet (``model.use_vdm``) or V2C is made. The defaults are the shipped CNet's,
     ``configs/cnet.yaml``."""
 
-    data: str = DEMOS  # the set it assumes
+    data: str = CAPTION_DATA  # the sets it assumes
     # model.backbone: the frame features' network ("ours", "vgg16", "inception_v3"; the model's
     # feature widths are the backbone's: ``model.with_backbone``)
     model: CaptionConfig = dataclasses.field(default_factory=lambda: model_config("cnet"))
@@ -180,15 +182,16 @@ def encoder_loss(logits: torch.Tensor, visible: torch.Tensor, classes: torch.Ten
     return loss
 
 
-def _encoder_samples(data: pathlib.Path, clips: list[Clip], masker_name: str, recipe: EncoderRecipe,
+def _encoder_samples(clips: list[tuple[pathlib.Path, Clip]], masker_name: str, recipe: EncoderRecipe,
                      progress: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Images uint8 (N, 3, S, S), visible-category targets (N, 17) and head classes (N, 3) for
-    pre-training: per clip ``frames_per_clip`` random frames (all but one with the hand in view)
-    and its two VDM views in 4 orientations each (quarter turns, every other one mirrored)."""
+    pre-training: per (data set folder, clip) ``frames_per_clip`` random frames (all but one with
+    the hand in view) and its two VDM views in 4 orientations each (quarter turns, every other
+    one mirrored)."""
     rng = np.random.default_rng(recipe.seed)
     size = recipe.model.input_size
     images, visible, classes = [], [], []
-    for clip in progress_bar(clips, desc="encoder samples", unit="clip", disable=not progress):
+    for data, clip in progress_bar(clips, desc="encoder samples", unit="clip", disable=not progress):
         record = clip_record(data, clip.clip_id)
         frames, _ = read_video(data / "clips" / f"{clip.clip_id}.mp4")
         # mostly frames with the hand in view: they teach which hand it is
@@ -220,17 +223,20 @@ class _Classify(torch.nn.Module):
         return self.encoder.classify(images)
 
 
-def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = SHIPPED_WEIGHTS["frame_encoder"],
+def train_encoder(data: str | pathlib.Path | list[str | pathlib.Path],
+                  out: str | pathlib.Path = SHIPPED_WEIGHTS["frame_encoder"],
                   recipe: EncoderRecipe = EncoderRecipe(), progress: bool = True, device: str = "cpu") -> dict:
-    """Pre-trains the frame encoder on the training split by ``recipe`` (module docstring) on
-    ``device`` (under torchrun, as one of its processes: ``training.start_process``) and writes
-    it to ``out``; resumes from ``<out>.ckpt``. Returns a summary dict."""
+    """Pre-trains the frame encoder on the training splits of ``data`` (one data set folder or
+    several, joined) by ``recipe`` (module docstring) on ``device`` (under torchrun, as one of its
+    processes: ``training.start_process``) and writes it to ``out``; resumes from ``<out>.ckpt``.
+    Returns a summary dict."""
     proc = start_process(device)
     progress = progress and proc.main
-    data, out = pathlib.Path(data), pathlib.Path(out)
+    out = pathlib.Path(out)
     masker_name = recipe.masker
     start = time.perf_counter()
-    images, visible, classes = _encoder_samples(data, load_split(data, "train"), masker_name, recipe, progress)
+    clips = [(folder, clip) for folder in _folders(data) for clip in load_split(folder, "train")]
+    images, visible, classes = _encoder_samples(clips, masker_name, recipe, progress)
     recorded = recipe_dict(recipe)
     settings = {**_settings(recorded), "masker": masker_name, "samples": len(images)}
     ckpt_path = checkpoint_path(out)
@@ -270,17 +276,19 @@ def train_encoder(data: str | pathlib.Path, out: str | pathlib.Path = SHIPPED_WE
             "losses": losses, "wall_s": time.perf_counter() - start, "masker": masker_name}
 
 
-def train_caption_model(data: str | pathlib.Path, out: str | pathlib.Path,
+def train_caption_model(data: str | pathlib.Path | list[str | pathlib.Path], out: str | pathlib.Path,
                         recipe: CaptionRecipe = CaptionRecipe(), progress: bool = True, device: str = "cpu") -> dict:
-    """Trains CNet or V2C (``recipe.model.use_vdm``) by ``recipe`` on the training split's cached
-    features on ``device`` (under torchrun, as one of its processes: ``training.start_process``)
-    and writes ``out``; resumes from ``<out>.ckpt``. With the backbone "ours" the frame encoder
-    is pre-trained first (``EncoderRecipe`` with the recipe's masker and seed) if
-    ``recipe.encoder`` does not exist; an ImageNet backbone is used as it is (frozen). Returns a
-    summary dict."""
+    """Trains CNet or V2C (``recipe.model.use_vdm``) by ``recipe`` on the cached features of the
+    training splits of ``data`` (one data set folder or several, joined) on ``device`` (under
+    torchrun, as one of its processes: ``training.start_process``) and writes ``out``; resumes
+    from ``<out>.ckpt``. The val exact reported after each epoch is on the first folder's val
+    split. With the backbone "ours" the frame encoder is pre-trained first on the first folder
+    (``EncoderRecipe`` with the recipe's masker and seed) if ``recipe.encoder`` does not exist;
+    an ImageNet backbone is used as it is (frozen). Returns a summary dict."""
     proc = start_process(device)
     progress = progress and proc.main
-    data, out, encoder_weights = pathlib.Path(data), pathlib.Path(out), resolve(recipe.encoder)
+    folders = _folders(data)
+    data, out, encoder_weights = folders[0], pathlib.Path(out), resolve(recipe.encoder)
     masker_name, backbone = recipe.masker, recipe.model.backbone
     backbone_weights = None if recipe.backbone_weights is None else resolve(recipe.backbone_weights)
     start = time.perf_counter()
@@ -289,13 +297,20 @@ def train_caption_model(data: str | pathlib.Path, out: str | pathlib.Path,
                                                            seed=recipe.seed), progress, device)
     masker_weights = resolve(recipe.masker_weights)
     with proc.main_first():  # the main process caches the features, the others read them
-        features = extract_features(data, encoder_weights, masker_name, progress, device=proc.device,
-                                    backbone=backbone, backbone_weights=backbone_weights,
-                                    masker_weights=masker_weights)
+        cached = [extract_features(folder, encoder_weights, masker_name, progress, device=proc.device,
+                                   backbone=backbone, backbone_weights=backbone_weights,
+                                   masker_weights=masker_weights) for folder in folders]
+    train, frames, vdm = [], [], []
+    for folder, folder_features in zip(folders, cached):
+        index = {cid: i for i, cid in enumerate(folder_features["clip_ids"])}
+        folder_train = load_split(folder, "train")
+        rows = torch.tensor([index[c.clip_id] for c in folder_train])
+        train += folder_train
+        frames.append(folder_features["frames"][rows])
+        vdm.append(vdm_features(folder_features, recipe.model)[rows])
+    frames, vdm = torch.cat(frames), torch.cat(vdm)  # (N, 30, D) and (N, 2D) or (N, D), in folder order
+    features = cached[0]  # the val split's
     index = {cid: i for i, cid in enumerate(features["clip_ids"])}
-    train = load_split(data, "train")
-    rows = torch.tensor([index[c.clip_id] for c in train])
-    frames, vdm = features["frames"][rows], vdm_features(features, recipe.model)[rows]
     captions = torch.tensor([encode(c.command) for c in train])
     # teacher forcing needs only the ids up to the longest caption's <eoc>; the rest is <pad>
     captions = captions[:, :int((captions != PAD_ID).sum(1).max())]
@@ -353,6 +368,11 @@ def train_caption_model(data: str | pathlib.Path, out: str | pathlib.Path,
     losses = [h["loss"] for h in history]
     return {"clips": len(train), "epochs": len(history), "loss": losses[-1] if losses else float("nan"),
             "losses": losses, "wall_s": time.perf_counter() - start, "masker": masker_name}
+
+
+def _folders(data: str | pathlib.Path | list[str | pathlib.Path]) -> list[pathlib.Path]:
+    """One data set folder or several, as a list of paths."""
+    return [pathlib.Path(d) for d in ([data] if isinstance(data, (str, pathlib.Path)) else data)]
 
 
 def _exact(net: CNet, features: dict, rows: torch.Tensor, clips: list[Clip]) -> float:

@@ -3,8 +3,8 @@
 Each clip is one seeded draw (``sample_demo(seed, index)``): 3-8 objects of the 17 categories
 (repeats allowed, so look-alikes abound) placed on the table by ``scenario.resolve_placements``,
 a command of the grammar, a skin tone, the demo camera's pose jittered by a few cm/deg, random
-directional lights, and, where ``TRAINING`` gives them a probability (the shipped set's is 0),
-a glove, one of GNet's training table tops, a slight motion blur. ``render_demo`` builds the
+directional lights, and, where the ranges give them a probability (the station's are 0), a
+glove, one of GNet's training table tops, a slight motion blur. ``render_demo`` builds the
 scene as a MultibodyPlant + SceneGraph without a robot (table and objects as ``synth.visual_sdf``
 models with their round shapes as coarse meshes, the hand of ``synth.hand``; every body is free
 and posed per frame with ``SetFreeBodyPose``, nothing is simulated) and renders it with
@@ -30,7 +30,9 @@ and last frame (uint8; 0 = table, background or hand, i + 1 = the json's object 
 ``train.txt`` / ``val.txt`` / ``test.txt`` in the IIT-V2C format, a 60/10/30 split decided per
 clip from the seed and its index (``data.splits``).
 
-The ranges are ``shifts.TRAINING``'s (its demo_*, table_*, glove_* and skin_* fields). Held-out
+The ranges are ``shifts.DEMO_RANGES[ranges]``'s (their demo_*, table_*, glove_* and skin_* fields):
+"station" (``shifts.TRAINING``, the default; every evaluation set) or "wide" (``shifts.WIDE_DEMOS``,
+the caption networks' second training set), recorded in each clip's json when not the station's. Held-out
 shifts (``shifts.SHIFTS`` that reach "caption"; ``generate_demos(shifts=...)``, recorded in each
 clip's json) draw from their own streams (``shifts.shift_rng(seed, name, 2, index)`` for the
 clip's draws, ``(..., 3, index)`` for the renderer's) after every nominal draw, and replace only
@@ -68,7 +70,7 @@ from v2c_drake.paths import DEFAULT_SCENARIO
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (ObjectConfig, ObjectPlacement, PlacementRegion, Scenario,
                                 load_scenario, resolve_placements)
-from v2c_drake.shifts import (TRAINING, DemoCameraShift, check_same_shifts, check_shifts, glove_colour, held_out,
+from v2c_drake.shifts import (DEMO_RANGES, TRAINING, DemoCameraShift, check_same_shifts, check_shifts, glove_colour, held_out,
                               intensity_factor, line_blur, motion_blur, moved_camera, shift_streams, side_light)
 from v2c_drake.synth.gnet_scenes import add_table_top, held_out_table_texture, training_table_top
 from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone, training_glove
@@ -106,6 +108,7 @@ class DemoSpec:
     table_seed: int | None = None
     blur: tuple[int, float] | None = None  # (length px, angle deg) of the clip's line_blur; None: sharp
     shifts: tuple[str, ...] = ()  # held-out shifts (v2c_drake.shifts); the renderer applies table, noise
+    ranges: str = "station"  # the training ranges it was drawn from (shifts.DEMO_RANGES)
 
     @property
     def hand(self) -> str:
@@ -139,9 +142,12 @@ def _pairs(placements) -> list[tuple[ObjectPlacement, ObjectPlacement]]:
     return out
 
 
-def sample_demo(seed: int, index: int, camera: CameraConfig, shifts: tuple[str, ...] = ()) -> DemoSpec:
-    """The clip ``index`` of a data set seeded ``seed``: scene, command, camera, light, hand;
-    ``shifts`` (checked names) replace their part by held-out values (the module docstring)."""
+def sample_demo(seed: int, index: int, camera: CameraConfig, shifts: tuple[str, ...] = (),
+                ranges: str = "station") -> DemoSpec:
+    """The clip ``index`` of a data set seeded ``seed``: scene, command, camera, light, hand,
+    drawn from ``shifts.DEMO_RANGES[ranges]``; ``shifts`` (checked names) replace their part by
+    held-out values (the module docstring). Every range draws the same numbers of the clip's
+    stream, so one seed gives the same objects and command under every ``ranges``."""
     rng = clip_rng(seed, index)
     wait = rng.uniform() < WAIT_FRACTION
     hand = HANDS[int(rng.integers(2))]
@@ -167,7 +173,7 @@ def sample_demo(seed: int, index: int, camera: CameraConfig, shifts: tuple[str, 
     else:
         o, t = pairs[int(rng.integers(len(pairs)))]
         command, moved, target = str(Command.move(o.category, t.category, hand)), o.name, t.name
-    t = TRAINING
+    t = DEMO_RANGES[ranges]
     duration = rng.uniform(*t.demo_duration_s)
     X_WB = camera.X_PB.GetDeterministicValue()
     jitter = RigidTransform(RollPitchYaw(*np.radians(rng.uniform(-t.demo_camera_jitter_deg, t.demo_camera_jitter_deg, 3))),
@@ -187,7 +193,7 @@ def sample_demo(seed: int, index: int, camera: CameraConfig, shifts: tuple[str, 
         num_frames=int(round(duration * FPS)) + 1,
         skin_rgba=tuple(skin_tone(rng)), X_WC=X_WB @ jitter, lights=tuple(lights),
         place_offset=tuple(rng.uniform(-reach, reach, 2)), place_yaw=float(rng.uniform(-0.6, 0.6)),
-        hover=(float(rng.uniform(*REGION.x)), float(rng.uniform(*REGION.y))))
+        hover=(float(rng.uniform(*REGION.x)), float(rng.uniform(*REGION.y))), ranges=ranges)
     if rng.random() < t.glove_probability:
         spec = dataclasses.replace(spec, skin_rgba=tuple(training_glove(rng)))
     if rng.random() < t.demo_training_table_probability:
@@ -460,7 +466,29 @@ def write_demo(out: pathlib.Path, clip: DemoClip) -> None:
     }
     if spec.shifts:
         record["shifts"] = list(spec.shifts)
+    if spec.ranges != "station":
+        record["ranges"] = spec.ranges
     write_text_atomic(clips / f"{spec.clip_id}.json", json.dumps(record) + "\n")
+
+
+def data_set_ranges(folder: str | pathlib.Path) -> str | None:
+    """The training ranges (``shifts.DEMO_RANGES``) a `v2c data demos` set was drawn from, read
+    from its first clip's json; None when it holds no readable clip."""
+    first = next(iter(sorted(pathlib.Path(folder).glob("clips/demo_*.json"))), None)
+    try:
+        record = json.loads(first.read_text()) if first is not None else None
+    except (ValueError, OSError):
+        return None
+    return record.get("ranges", "station") if isinstance(record, dict) else None
+
+
+def check_same_ranges(folder: pathlib.Path, ranges: str) -> None:
+    """InputError when ``folder`` already holds clips of other training ranges (resuming into it
+    would mix two distributions)."""
+    existing = data_set_ranges(folder)
+    if existing is not None and existing != ranges:
+        raise InputError(f"--out {folder}: holds clips of the {existing!r} ranges; this run asks for "
+                         f"{ranges!r}: use another folder")
 
 
 def write_split_annotations(out: pathlib.Path, num_clips: int, seed: int) -> dict[str, int]:
@@ -493,30 +521,34 @@ class GenerationSummary:
 
 def generate_demos(out: str | pathlib.Path, num_clips: int, seed: int,
                    shard: tuple[int, int] = (0, 1), progress: bool = True, workers: int = 1,
-                   annotate: bool = True, shifts: tuple[str, ...] = ()) -> GenerationSummary:
+                   annotate: bool = True, shifts: tuple[str, ...] = (), ranges: str = "station") -> GenerationSummary:
     """Renders clips ``index = shard_i, shard_i + n, ...`` below ``num_clips`` into ``out``,
     skipping finished ones, then (``annotate``) rebuilds train.txt/val.txt/test.txt from all clips
     present. Clip ``index`` depends only on (seed, index), so shards together equal one run;
     ``workers`` > 1 splits the shard among that many processes (``v2c_drake.parallel``).
     ``shifts``: held-out shift names reaching "caption" (``v2c_drake.shifts``); a folder holding
-    clips of other shifts is refused (InputError)."""
+    clips of other shifts is refused (InputError). ``ranges``: a name of ``shifts.DEMO_RANGES``; a
+    folder holding clips of other ranges is refused too."""
     if num_clips < 1:
         raise InputError(f"--clips {num_clips}: expected at least 1")
+    if ranges not in DEMO_RANGES:
+        raise InputError(f"--ranges {ranges}: allowed {', '.join(DEMO_RANGES)}")
     shifts = check_shifts(shifts, "--shift", applies_to="caption")
     out = pathlib.Path(out)
     check_same_shifts(out, shifts)
+    check_same_ranges(out, ranges)
     start = time.perf_counter()
     if workers > 1:
         parts = run_workers(generate_demos, [{"shard": s} for s in worker_shards(shard, workers)],
                             out=out, num_clips=num_clips, seed=seed, progress=progress, annotate=False,
-                            shifts=shifts)
+                            shifts=shifts, ranges=ranges)
         rendered, skipped = sum(p.rendered for p in parts), sum(p.skipped for p in parts)
     else:
         camera = demo_camera()
         indices = range(shard[0], num_clips, shard[1])
         todo = [i for i in indices if not (out / "clips" / f"demo_{i:05d}.json").is_file()]
         for index in progress_bar(todo, desc="demos", unit="clip", disable=not progress):
-            write_demo(out, render_demo(sample_demo(seed, index, camera, shifts), camera))
+            write_demo(out, render_demo(sample_demo(seed, index, camera, shifts, ranges), camera))
         rendered, skipped = len(todo), len(indices) - len(todo)
     wall = time.perf_counter() - start
     splits = write_split_annotations(out, num_clips, seed) if annotate else {}
