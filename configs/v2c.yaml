@@ -1,7 +1,8 @@
 # The V2C baseline, models/weights/v2c.pt: how it was made (docs/results.md, "How the shipped
 # weights were made"; 20 epochs, 230 s, on the features CNet's run cached). `v2c train cnet
 # --config configs/v2c.yaml --data data/demos data/demos_wide` (or `--model v2c`) runs it
-# again; a flag on the command line overrides the value here. CNet's recipe (configs/cnet.yaml) without the VDM.
+# again; a flag on the command line overrides the value here. CNet's recipe (configs/cnet.yaml)
+# without the VDM.
 
 # the two sets it assumes, the station's and the wide one (`--data data/demos data/demos_wide`)
 data: v2c data demos --out data/demos --clips 4000 --seed 0; v2c data demos --out data/demos_wide --clips 4000 --seed 1 --ranges wide

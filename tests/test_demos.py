@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from v2c_drake.apps.caption_commands import RANGE_NAMES
 from v2c_drake.apps.cli import main
 from v2c_drake.cnet.maskers import GroundTruthMasker
 from v2c_drake.cnet.vdm import video_difference_map
@@ -12,6 +13,7 @@ from v2c_drake.commands import parse
 from v2c_drake.data.demo_clips import instance_masks, load_split
 from v2c_drake.gnet.colour_mask import colour_mask
 from v2c_drake.errors import InputError
+from v2c_drake.shifts import DEMO_RANGES
 from v2c_drake.synth.demos import generate_demos
 from v2c_drake.video import read_video
 
@@ -114,6 +116,7 @@ def test_bad_input_is_one_line_and_exit_2(argv, tmp_path, capsys):
 
 
 def test_a_wide_set_is_recorded_and_not_resumed_as_the_station_s(tmp_path):
+    assert RANGE_NAMES == tuple(DEMO_RANGES)  # the command line offers every range
     generate_demos(tmp_path, 1, SEED, progress=False, ranges="wide")
     assert json.loads((tmp_path / "clips" / "demo_00000.json").read_text())["ranges"] == "wide"
     with pytest.raises(InputError, match="'wide' ranges"):

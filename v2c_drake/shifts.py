@@ -413,21 +413,29 @@ def line_blur(frames: np.ndarray, length: int, angle: float) -> np.ndarray:
 # Shifted data sets are never training data
 
 
-def data_set_shifts(folder: str | pathlib.Path) -> tuple[str, ...] | None:
-    """The shifts a `v2c data gnet` or `v2c data demos` set was rendered with (empty: nominal;
-    None: no readable record, which the set's reader reports), from its first record
-    (``NNNNNN.json`` or ``clips/demo_NNNNN.json``; the generators refuse to mix shifts in one
-    folder)."""
+def first_record(folder: str | pathlib.Path,
+                 patterns: tuple[str, ...] = ("[0-9]*.json", "clips/demo_*.json")) -> dict | None:
+    """The first record of a `v2c data gnet` or `v2c data demos` set (``NNNNNN.json`` or
+    ``clips/demo_NNNNN.json``, the first of ``patterns`` that matches); None when there is none,
+    or it is not a readable JSON object."""
     folder = pathlib.Path(folder)
-    for pattern in ("[0-9]*.json", "clips/demo_*.json"):
+    for pattern in patterns:
         first = next(iter(sorted(folder.glob(pattern))), None)
         if first is not None:
             try:
                 record = json.loads(first.read_text())
             except (ValueError, OSError):
                 return None
-            return tuple(record.get("shifts", ())) if isinstance(record, dict) else None
+            return record if isinstance(record, dict) else None
     return None
+
+
+def data_set_shifts(folder: str | pathlib.Path) -> tuple[str, ...] | None:
+    """The shifts a `v2c data gnet` or `v2c data demos` set was rendered with (empty: nominal;
+    None: no readable record, which the set's reader reports), from its first record (the
+    generators refuse to mix shifts in one folder)."""
+    record = first_record(folder)
+    return None if record is None else tuple(record.get("shifts", ()))
 
 
 def refuse_shifted(folder: str | pathlib.Path, flag: str = "--data") -> None:

@@ -14,6 +14,7 @@ from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS, resolve
 DEFAULT_ENCODER = str(SHIPPED_WEIGHTS["frame_encoder"])
 BACKBONE_NAMES = ("ours", "vgg16", "inception_v3")  # cnet.backbones.BACKBONES (which imports torch)
 MODEL_NAMES = ("cnet", "cnet_map", "v2c")  # cnet.model.MODELS
+RANGE_NAMES = ("station", "wide")  # shifts.DEMO_RANGES (which imports pydrake)
 
 
 def _demos(args: argparse.Namespace) -> None:
@@ -123,7 +124,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     demos.add_argument("--shift", type=shift_names("caption"), default=(),
                        help="NAME[,NAME]: render under held-out shifts (demo_camera, lighting, table, noise, "
                             "speed, hand; v2c_drake/shifts.py), for evaluation only (training refuses the set)")
-    demos.add_argument("--ranges", choices=("station", "wide"), default="station",
+    demos.add_argument("--ranges", choices=RANGE_NAMES, default="station",
                        help="training ranges: station (default; the evaluation sets and the first training "
                             "set) or wide (the caption networks' second training set; v2c_drake/shifts.py)")
     demos.set_defaults(func=_demos)

@@ -70,8 +70,9 @@ from v2c_drake.paths import DEFAULT_SCENARIO
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (ObjectConfig, ObjectPlacement, PlacementRegion, Scenario,
                                 load_scenario, resolve_placements)
-from v2c_drake.shifts import (DEMO_RANGES, TRAINING, DemoCameraShift, check_same_shifts, check_shifts, glove_colour, held_out,
-                              intensity_factor, line_blur, motion_blur, moved_camera, shift_streams, side_light)
+from v2c_drake.shifts import (DEMO_RANGES, TRAINING, DemoCameraShift, check_same_shifts, check_shifts, first_record,
+                              glove_colour, held_out, intensity_factor, line_blur, motion_blur, moved_camera,
+                              shift_streams, side_light)
 from v2c_drake.synth.gnet_scenes import add_table_top, held_out_table_texture, training_table_top
 from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone, training_glove
 from v2c_drake.synth.visual_sdf import TABLE, object_sdf, visual_sdf
@@ -474,12 +475,8 @@ def write_demo(out: pathlib.Path, clip: DemoClip) -> None:
 def data_set_ranges(folder: str | pathlib.Path) -> str | None:
     """The training ranges (``shifts.DEMO_RANGES``) a `v2c data demos` set was drawn from, read
     from its first clip's json; None when it holds no readable clip."""
-    first = next(iter(sorted(pathlib.Path(folder).glob("clips/demo_*.json"))), None)
-    try:
-        record = json.loads(first.read_text()) if first is not None else None
-    except (ValueError, OSError):
-        return None
-    return record.get("ranges", "station") if isinstance(record, dict) else None
+    record = first_record(folder, ("clips/demo_*.json",))
+    return None if record is None else record.get("ranges", "station")
 
 
 def check_same_ranges(folder: pathlib.Path, ranges: str) -> None:
