@@ -33,8 +33,13 @@ SGD = OptimizerConfig("sgd", lr=0.01, weight_decay=0.0, momentum=0.9)
 
 def torchrun(*argv: str, cwd) -> str:
     """`torchrun --standalone --nproc_per_node 2 -m v2c_drake ARGV --device cpu`; its stdout."""
+    return launch("-m", "v2c_drake", *argv, "--device", "cpu", cwd=cwd)
+
+
+def launch(*target: str, cwd) -> str:
+    """`torchrun --standalone --nproc_per_node 2 TARGET`; its stdout, once it has succeeded."""
     done = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-                           "-m", "v2c_drake", *argv, "--device", "cpu"], cwd=cwd, capture_output=True, text=True,
+                           *target], cwd=cwd, capture_output=True, text=True,
                           env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout
@@ -61,6 +66,36 @@ def demos(tmp_path_factory):
     cnet_train.train_encoder(root / "data", root / "encoder.pt",
                              cnet_train.EncoderRecipe(epochs=1, masker="ground_truth"), progress=False)
     return root
+
+
+LEAVE_AFTER_A_STEP = """
+import os, torch
+from v2c_drake.training import leave_process_group, start_process
+
+def gloo_threads():
+    return sum(open(f"/proc/self/task/{t}/comm").read().startswith("pt_gloo") for t in os.listdir("/proc/self/task"))
+
+def train_a_step(proc):
+    model = proc.prepare(torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.BatchNorm1d(4)))
+    optimizer = torch.optim.SGD(model.parameters(), lr=0.1)
+    proc.step(proc.parallel(model)(torch.randn(4, 3)).sum(), optimizer, proc.grad_scaler())
+    proc.barrier()
+
+train_a_step(start_process("cpu"))
+before = gloo_threads()
+leave_process_group()
+print(f"gloo worker threads {before} -> {gloo_threads()}")
+"""
+
+
+def test_leaving_the_process_group_joins_its_worker_threads(tmp_path):
+    """After a DistributedDataParallel step through all-reduced batch norm and a barrier, the
+    exit's ``leave_process_group`` frees the group, so no gloo worker thread is left to free a
+    collective (some hold Python objects) once Python is shutting down, which would abort the
+    process ("terminate called without an active exception") after its work was done."""
+    (tmp_path / "leave.py").write_text(LEAVE_AFTER_A_STEP)
+    out = launch("leave.py", cwd=tmp_path)
+    assert out.count("gloo worker threads 2 -> 0") == 2, out
 
 
 def test_two_processes_train_cnet_as_one_and_one_resumes_them(demos, tmp_path):

@@ -36,6 +36,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import dataclasses
+import gc
 import hashlib
 import json
 import math
@@ -51,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import yaml
+from torch.distributed.nn.functional import all_reduce as all_reduce_with_grad  # before any group: start_process
 
 from v2c_drake.devices import DEVICE_NAMES, is_device_name
 from v2c_drake.errors import InputError
@@ -303,7 +305,15 @@ class Process:
 def start_process(device: str = "cpu") -> Process:
     """This process's ``Process`` on ``device`` (a ``resolve_device`` name). Under torchrun
     (WORLD_SIZE > 1) it joins the run's process group, once per process (gloo on the CPU, nccl
-    on CUDA, where each process takes GPU LOCAL_RANK); otherwise a single process."""
+    on CUDA, where each process takes GPU LOCAL_RANK); otherwise a single process.
+
+    The group is destroyed at exit (``leave_process_group``), while Python is still whole: its
+    last reference goes, which joins gloo's worker threads after they have freed the
+    collectives still in their hands (some hold Python objects; a worker that frees one once
+    Python has begun to shut down aborts the process). ``torch.distributed.nn`` (``all_reduce_with_grad``) is imported with this module, before the
+    group exists, because its functions take ``group.WORLD`` as a default argument, which,
+    bound after ``init_process_group`` (as DistributedDataParallel's first import of it would),
+    holds the group for as long as the process lives."""
     resolved = resolve_device(device)
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     if world_size == 1:
@@ -317,8 +327,18 @@ def start_process(device: str = "cpu") -> Process:
         torch.cuda.set_device(resolved)
     if not torch.distributed.is_initialized():
         torch.distributed.init_process_group("nccl" if resolved.type == "cuda" else "gloo")
-        atexit.register(torch.distributed.destroy_process_group)
+        atexit.register(leave_process_group)
     return Process(resolved, rank, world_size)
+
+
+def leave_process_group() -> None:
+    """Destroys this process's group (``start_process``; nothing to do without one), once the
+    objects that hold on to it, a DistributedDataParallel's among them, have been collected, so
+    its last reference goes here and its gloo worker threads are joined (the GIL released)
+    before Python shuts down."""
+    if torch.distributed.is_initialized():
+        gc.collect()
+        torch.distributed.destroy_process_group()
 
 
 class AllReducedBatchNorm(torch.nn.modules.batchnorm._BatchNorm):
@@ -336,15 +356,13 @@ class AllReducedBatchNorm(torch.nn.modules.batchnorm._BatchNorm):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if not self.training:
             return super().forward(x)
-        from torch.distributed.nn.functional import all_reduce
-
         dims = [0, *range(2, x.dim())]
         shape = (1, -1) + (1,) * (x.dim() - 2)
-        sums = all_reduce(torch.cat([x.sum(dims), x.new_full((1,), x.numel() // x.shape[1])]))
+        sums = all_reduce_with_grad(torch.cat([x.sum(dims), x.new_full((1,), x.numel() // x.shape[1])]))
         count = sums[-1].detach()
         mean = sums[:-1] / count
         centred = x - mean.view(shape)
-        var = all_reduce((centred * centred).sum(dims)) / count
+        var = all_reduce_with_grad((centred * centred).sum(dims)) / count
         y = centred * torch.rsqrt(var + self.eps).view(shape)
         if self.affine:
             y = y * self.weight.view(shape) + self.bias.view(shape)
