@@ -31,16 +31,17 @@ torch.set_num_threads(1)
 SGD = OptimizerConfig("sgd", lr=0.01, weight_decay=0.0, momentum=0.9)
 
 
-def torchrun(*argv: str, cwd) -> str:
-    """`torchrun --standalone --nproc_per_node 2 -m v2c_drake ARGV --device cpu`; its stdout."""
-    return launch("-m", "v2c_drake", *argv, "--device", "cpu", cwd=cwd)
-
-
-def launch(*target: str, cwd) -> str:
-    """`torchrun --standalone --nproc_per_node 2 TARGET`; its stdout, once it has succeeded."""
-    done = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+def launch(*target: str, cwd) -> subprocess.CompletedProcess:
+    """`torchrun --standalone --nproc_per_node 2 TARGET` (a script, or -m and a module with its
+    arguments), run to its end."""
+    return subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
                            *target], cwd=cwd, capture_output=True, text=True,
                           env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
+
+
+def torchrun(*argv: str, cwd) -> str:
+    """`torchrun --standalone --nproc_per_node 2 -m v2c_drake ARGV --device cpu`; its stdout."""
+    done = launch("-m", "v2c_drake", *argv, "--device", "cpu", cwd=cwd)
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout
 
@@ -70,7 +71,7 @@ def demos(tmp_path_factory):
 
 LEAVE_AFTER_A_STEP = """
 import os, torch
-from v2c_drake.training import leave_process_group, start_process
+from v2c_drake.training import start_process
 
 def gloo_threads():
     return sum(open(f"/proc/self/task/{t}/comm").read().startswith("pt_gloo") for t in os.listdir("/proc/self/task"))
@@ -83,19 +84,20 @@ def train_a_step(proc):
 
 train_a_step(start_process("cpu"))
 before = gloo_threads()
-leave_process_group()
+torch.distributed.destroy_process_group()  # as start_process has it done at exit
 print(f"gloo worker threads {before} -> {gloo_threads()}")
 """
 
 
 def test_leaving_the_process_group_joins_its_worker_threads(tmp_path):
-    """After a DistributedDataParallel step through all-reduced batch norm and a barrier, the
-    exit's ``leave_process_group`` frees the group, so no gloo worker thread is left to free a
+    """After a DistributedDataParallel step through all-reduced batch norm and a barrier,
+    destroying the group (at exit) frees it, so no gloo worker thread is left to free a
     collective (some hold Python objects) once Python is shutting down, which would abort the
     process ("terminate called without an active exception") after its work was done."""
     (tmp_path / "leave.py").write_text(LEAVE_AFTER_A_STEP)
-    out = launch("leave.py", cwd=tmp_path)
-    assert out.count("gloo worker threads 2 -> 0") == 2, out
+    done = launch("leave.py", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.count("gloo worker threads 2 -> 0") == 2, done.stdout
 
 
 def test_two_processes_train_cnet_as_one_and_one_resumes_them(demos, tmp_path):
@@ -177,9 +179,7 @@ def test_two_processes_train_a_detector_as_one(detector, detector_data, tmp_path
 
 
 def test_under_torchrun_a_bad_input_is_said_once(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-                           "-m", "v2c_drake", "train", "gnet", "--data", str(tmp_path / "none"), "--out",
-                           str(tmp_path / "g.pt"), "--device", "cpu"], cwd=tmp_path, capture_output=True, text=True,
-                          env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=300)
+    done = launch("-m", "v2c_drake", "train", "gnet", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "g.pt"),
+                  "--device", "cpu", cwd=tmp_path)
     assert done.returncode != 0
     assert done.stderr.count("v2c train: error:") == 1, done.stderr[-2000:]

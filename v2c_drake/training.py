@@ -36,7 +36,6 @@ from __future__ import annotations
 import atexit
 import contextlib
 import dataclasses
-import gc
 import hashlib
 import json
 import math
@@ -307,13 +306,13 @@ def start_process(device: str = "cpu") -> Process:
     (WORLD_SIZE > 1) it joins the run's process group, once per process (gloo on the CPU, nccl
     on CUDA, where each process takes GPU LOCAL_RANK); otherwise a single process.
 
-    The group is destroyed at exit (``leave_process_group``), while Python is still whole: its
-    last reference goes, which joins gloo's worker threads after they have freed the
-    collectives still in their hands (some hold Python objects; a worker that frees one once
-    Python has begun to shut down aborts the process). ``torch.distributed.nn`` (``all_reduce_with_grad``) is imported with this module, before the
-    group exists, because its functions take ``group.WORLD`` as a default argument, which,
-    bound after ``init_process_group`` (as DistributedDataParallel's first import of it would),
-    holds the group for as long as the process lives."""
+    The group is destroyed at exit, while Python is still whole: its last reference goes, which
+    joins gloo's worker threads after they have freed the collectives still in their hands (some
+    hold Python objects; a worker that frees one once Python has begun to shut down aborts the
+    process). For that ``torch.distributed.nn`` (``all_reduce_with_grad``) is imported with this
+    module, before the group exists: its functions take ``group.WORLD`` as a default argument,
+    which, bound after ``init_process_group`` (as DistributedDataParallel's first import of it
+    would), holds the group for as long as the process lives."""
     resolved = resolve_device(device)
     world_size = int(os.environ.get("WORLD_SIZE", "1"))
     if world_size == 1:
@@ -327,18 +326,8 @@ def start_process(device: str = "cpu") -> Process:
         torch.cuda.set_device(resolved)
     if not torch.distributed.is_initialized():
         torch.distributed.init_process_group("nccl" if resolved.type == "cuda" else "gloo")
-        atexit.register(leave_process_group)
+        atexit.register(torch.distributed.destroy_process_group)
     return Process(resolved, rank, world_size)
-
-
-def leave_process_group() -> None:
-    """Destroys this process's group (``start_process``; nothing to do without one), once the
-    objects that hold on to it, a DistributedDataParallel's among them, have been collected, so
-    its last reference goes here and its gloo worker threads are joined (the GIL released)
-    before Python shuts down."""
-    if torch.distributed.is_initialized():
-        gc.collect()
-        torch.distributed.destroy_process_group()
 
 
 class AllReducedBatchNorm(torch.nn.modules.batchnorm._BatchNorm):
