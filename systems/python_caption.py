@@ -7,7 +7,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from systems.frame_log import FrameLog, read_only
-from v2c_drake.blocks import CaptionBlock, checked_caption
+from v2c_drake.blocks import CaptionBlock, caption_frames
 
 
 class PythonCaptionSystem(LeafSystem):
@@ -18,7 +18,8 @@ class PythonCaptionSystem(LeafSystem):
     state (a FrameLog), as CNetSystem does; at the first update with ``clip_done`` set it calls
     ``block.caption(frames)`` (``v2c_drake.blocks.make_caption_block``; frames: a list of
     read-only HxWx3 uint8 arrays) once and keeps the sentence in its state. ``factory``: the
-    scenario's ``captioner.factory``, named when ``caption`` returns a non-str (an InputError).
+    scenario's ``captioner.factory``, named when ``caption`` raises or returns a non-str (a
+    ``v2c_drake.errors.BlockError``: ``blocks.caption_frames``).
     """
 
     def __init__(self, block: CaptionBlock, fps: float, factory: str):
@@ -42,7 +43,7 @@ class PythonCaptionSystem(LeafSystem):
         frames = context.get_abstract_state(self._frames).get_value().appended(frame)
         state.get_mutable_abstract_state(self._frames).set_value(frames)
         if self.GetInputPort("clip_done").Eval(context):
-            sentence = checked_caption(self.block.caption(list(frames)), self.factory)
+            sentence = caption_frames(self.block, list(frames), self.factory)
             state.get_mutable_abstract_state(self._sentence).set_value(sentence)
 
     def _calc_sentence(self, context, output) -> None:

@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from v2c_drake.blocks import GraspBlock, checked_grasps
+from v2c_drake.blocks import GraspBlock, detect_grasps
 from v2c_drake.planning.grasp_pose import CameraModel
 
 
@@ -19,8 +19,8 @@ class PythonGraspSystem(LeafSystem):
     ``block``: a grasp block (``v2c_drake.blocks.make_grasp_block``): rgb HxWx3 uint8, depth HxW
     float32 (None for an "rgb" block), both copies; ``camera``: the robot camera's
     ``CameraModel`` (intrinsics, pixels, and pose X_WC); ``factory``: the scenario's
-    ``grasp_detector.factory``, named when ``detect`` returns something that is not a list of
-    Grasp (an InputError).
+    ``grasp_detector.factory``, named when ``detect`` raises or returns something that is not a
+    list of valid Grasp (a ``v2c_drake.errors.BlockError``: ``blocks.detect_grasps``).
 
     Detection runs only when ``grasps`` is evaluated and is cached on the images it reads, as
     in GNetSystem.
@@ -49,5 +49,4 @@ class PythonGraspSystem(LeafSystem):
         depth = None
         if self.block.input == "rgbd":
             depth = np.array(self.GetInputPort("depth_image").Eval(context).data[:, :, 0])
-        grasps = self.block.detect(rgb, depth, self.camera)
-        value.set_value(checked_grasps(grasps, self.factory))
+        value.set_value(detect_grasps(self.block, rgb, depth, self.camera, self.factory))

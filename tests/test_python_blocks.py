@@ -101,6 +101,44 @@ def caption_int():
     return Sentence(3, (240, 240))
 
 
+class Raising:
+    """A block whose every call fails, as one with a bug would."""
+
+    input = "rgbd"
+
+    def detect(self, rgb, depth, camera):
+        raise IndexError("list index out of range")
+
+    def caption(self, frames):
+        raise KeyError("lefthand")
+
+
+def raising():
+    return Raising()
+
+
+def _first_grasp_with(**change):
+    import dataclasses
+
+    return FixedGrasps([dataclasses.replace(GRASPS[0], **change)])
+
+
+def detect_nan():
+    return _first_grasp_with(theta=float("nan"))
+
+
+def detect_inf():
+    return _first_grasp_with(width=float("inf"))
+
+
+def detect_outside():
+    return _first_grasp_with(x=5000.0)
+
+
+def detect_text_score():
+    return _first_grasp_with(score="high")
+
+
 NOT_CALLABLE = 3
 '''
 
@@ -227,13 +265,37 @@ BAD_BLOCKS = [
      "((240.0, 180.0)) at [0], not a list of Grasp"),
     ("captioner", "!PythonCaption {factory: 'my_blocks:caption_int'}",
      "captioner.factory: 'my_blocks:caption_int': caption returned an int (3), not a str"),
+    ("grasp_detector", "!PythonGrasps {factory: 'my_blocks:detect_nan'}",
+     "grasp_detector.factory: 'my_blocks:detect_nan': detect returned grasp [0] with theta nan; "
+     "it must be finite"),
+    ("grasp_detector", "!PythonGrasps {factory: 'my_blocks:detect_inf'}",
+     "grasp_detector.factory: 'my_blocks:detect_inf': detect returned grasp [0] with width inf; "
+     "it must be finite"),
+    ("grasp_detector", "!PythonGrasps {factory: 'my_blocks:detect_outside'}",
+     "grasp_detector.factory: 'my_blocks:detect_outside': detect returned grasp [0] centred at "
+     "(5000, "),
+    ("grasp_detector", "!PythonGrasps {factory: 'my_blocks:detect_text_score'}",
+     "grasp_detector.factory: 'my_blocks:detect_text_score': detect returned grasp [0] with score "
+     "a str ('high'); it must be a real number"),
+    ("grasp_detector", "!PythonGrasps {factory: 'my_blocks:raising'}",
+     "grasp_detector.factory: 'my_blocks:raising': detect raised IndexError: list index out of "
+     "range"),
+    ("captioner", "!PythonCaption {factory: 'my_blocks:raising'}",
+     "captioner.factory: 'my_blocks:raising': caption raised KeyError: 'lefthand'"),
+    # the standard library's callables are refused before any is called
+    ("grasp_detector", "!PythonGrasps {factory: 'os:makedirs', args: {name: made_by_os}}",
+     "grasp_detector.factory: 'os:makedirs' is in Python's standard library, not a perception "
+     "factory"),
+    ("captioner", "!PythonCaption {factory: 'shutil:rmtree', args: {path: my_blocks.py}}",
+     "captioner.factory: 'shutil:rmtree' is in Python's standard library"),
 ]
 
 
 @pytest.mark.parametrize("part, block, message", BAD_BLOCKS,
                          ids=[re.search(r"factory: '?([^'}]+)", case[1])[1] for case in BAD_BLOCKS])
 def test_a_bad_block_is_one_line_exit_2(part, block, message, my_blocks, scenario_yaml, tmp_path,
-                                        capsys):
+                                        capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # where os:makedirs would make its folder
     scenario = _write(tmp_path, scenario_yaml, **{part: block})
     out = tmp_path / "run.json"
     assert cli.main(["run", str(scenario), "--json", str(out), "--sheet", str(tmp_path / "s.png"),

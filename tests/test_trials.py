@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 
 import pytest
 
-from v2c_drake.apps.grasp_trials import TrialConfig, run_grasp_trials, run_trial, summarise
+from v2c_drake.apps.grasp_trials import TrialConfig, grasp_detector_for, run_grasp_trials, run_trial, summarise
 from v2c_drake.apps.merge import merge
 from v2c_drake.apps.task_trials import run_task_trials
 from v2c_drake.errors import InputError
@@ -69,3 +70,66 @@ def test_the_task_runner_judges_imitations_and_its_shards_merge(tmp_path):
         assert run_task_trials(2, 0, "oracle", "oracle", str(path), shard=(k, 2),
                                progress=False)["tasks"] == 1
     assert merge(tmp_path / "merged.json", parts) == whole
+
+
+FLAKY_BLOCKS = '''\
+from v2c_drake import blocks
+
+CALLS = []
+
+
+class FirstDetectFails:
+    """GNet-RGBD's grasps, except that the first detect in this process raises."""
+
+    input = "rgbd"
+
+    def __init__(self):
+        self.gnet = blocks.gnet()
+
+    def detect(self, rgb, depth, camera):
+        CALLS.append(1)
+        if len(CALLS) == 1:
+            raise RuntimeError("lost the calibration")
+        return self.gnet.detect(rgb, depth, camera)
+
+
+class CaptionFails:
+    def caption(self, frames):
+        raise ValueError("no sentence")
+
+
+def first_detect_fails():
+    return FirstDetectFails()
+
+
+def caption_fails():
+    return CaptionFails()
+'''
+
+
+@pytest.fixture
+def flaky_blocks(tmp_path, monkeypatch):
+    """``flaky_blocks.py`` (blocks of one's own that fail) importable from a temporary folder."""
+    (tmp_path / "flaky_blocks.py").write_text(FLAKY_BLOCKS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield
+    sys.modules.pop("flaky_blocks", None)
+
+
+def test_a_grasp_block_that_raises_fails_its_trial_and_the_others_go_on(flaky_blocks, tmp_path):
+    detector = grasp_detector_for("flaky_blocks:first_detect_fails", "rgbd")
+    summary, results = run_grasp_trials(2, 0, detector, str(tmp_path / "g.json"), progress=False)
+    assert [r.reason for r in results] == ["block_error", ""]
+    assert summary["failures_by_reason"] == {"block_error": 1}
+    assert summary["failures"][0]["detail"] == ("grasp_detector.factory: 'flaky_blocks:first_detect_fails': "
+                                                "detect raised RuntimeError: lost the calibration")
+
+
+def test_a_caption_block_that_raises_fails_its_task_at_the_caption_stage(flaky_blocks, tmp_path):
+    summary = run_task_trials(1, 0, "flaky_blocks:caption_fails", "oracle", str(tmp_path / "t.json"),
+                              progress=False)
+    (failure,) = summary["failures"]
+    assert failure["stage"] == "caption" and failure["understood"] == ""
+    assert failure["reason"] == ("captioner.factory: 'flaky_blocks:caption_fails': caption raised "
+                                 "ValueError: no sentence")
+    assert json.loads((tmp_path / "t.json").read_text()) == summary

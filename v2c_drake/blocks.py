@@ -28,19 +28,27 @@ robot camera's label image, the grasps labelled by category (the oracle-localisa
 
 Everything wrong with a block is an InputError naming the scenario field: the factory string, its
 import, the call, the block's protocol (``make_grasp_block``, ``make_caption_block``), and what
-``detect`` and ``caption`` return at run time (``checked_grasps``, ``checked_caption``).
+``detect`` and ``caption`` return at run time (``checked_grasps``, ``checked_caption``). What a
+block raises or returns wrongly while the simulation runs is a ``BlockError`` (an InputError
+with the field), so that a trial can fail that task with the reason and go on.
+
+A scenario with a Python block runs that block's code, as a Python program would: give only
+factories you trust. Standard-library callables are not factories and are refused before any
+is called.
 """
 
 from __future__ import annotations
 
 import importlib
+import math
 import reprlib
+import sys
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from v2c_drake.errors import InputError
+from v2c_drake.errors import BlockError, InputError
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.paths import SHIPPED_WEIGHTS, resolve
 
@@ -179,6 +187,10 @@ def import_factory(spec: str, field: str, builtins: Mapping[str, Callable]) -> C
     if not all(part.isidentifier() for part in (*module_name.split("."), name)):
         raise InputError(f"{field}: {spec!r} is not of the form 'module:name' nor a built-in "
                          f"({', '.join(builtins)})")
+    if module_name.split(".")[0] in sys.stdlib_module_names:  # os:makedirs, shutil:rmtree, ...
+        raise InputError(f"{field}: {spec!r} is in Python's standard library, not a perception "
+                         f"factory; give a module of your own ('my_pkg.module:make') or a "
+                         f"built-in ({', '.join(builtins)})")
     try:
         module = importlib.import_module(module_name)
     except Exception as error:  # the module's own code may raise anything
@@ -225,25 +237,70 @@ def make_caption_block(spec: str, args: Mapping) -> CaptionBlock:
     return block
 
 
-def checked_grasps(grasps, spec: str) -> list[Grasp]:
-    """``grasps`` (what the ``detect`` of factory ``spec``'s block returned) if it is a list of
-    Grasp, else an InputError naming ``grasp_detector.factory`` and what was returned."""
+def detect_grasps(block: GraspBlock, rgb: np.ndarray, depth: np.ndarray | None,
+                  camera: CameraModel, spec: str) -> list[Grasp]:
+    """``block.detect(rgb, depth, camera)`` checked (``checked_grasps``); whatever it raises is
+    a ``BlockError`` naming ``grasp_detector.factory`` and what was raised."""
+    try:
+        grasps = block.detect(rgb, depth, camera)
+    except Exception as error:  # a user's block may raise anything
+        raise BlockError(GRASP_FIELD, f"{spec!r}: detect raised {_describe(error)}") from None
+    return checked_grasps(grasps, spec, rgb.shape[:2])
+
+
+def caption_frames(block: CaptionBlock, frames: list[np.ndarray], spec: str) -> str:
+    """``block.caption(frames)`` checked (``checked_caption``); whatever it raises is a
+    ``BlockError`` naming ``captioner.factory`` and what was raised."""
+    try:
+        sentence = block.caption(frames)
+    except Exception as error:  # a user's block may raise anything
+        raise BlockError(CAPTION_FIELD, f"{spec!r}: caption raised {_describe(error)}") from None
+    return checked_caption(sentence, spec)
+
+
+_GRASP_NUMBERS = ("x", "y", "theta", "width", "height", "score")
+
+
+def checked_grasps(grasps, spec: str, image_shape: tuple[int, int]) -> list[Grasp]:
+    """``grasps`` (what the ``detect`` of factory ``spec``'s block returned for an image of
+    ``image_shape`` (H, W) pixels) if it is a list of Grasp whose numbers are finite reals,
+    whose centre lies inside the image, whose sides are > 0 pixels and whose label is a str;
+    else a ``BlockError`` naming ``grasp_detector.factory`` and what was wrong."""
     if not isinstance(grasps, list):
-        raise InputError(f"{GRASP_FIELD}: {spec!r}: detect returned {_describe_value(grasps)}, "
-                         f"not a list of Grasp")
+        raise BlockError(GRASP_FIELD, f"{spec!r}: detect returned {_describe_value(grasps)}, "
+                                      f"not a list of Grasp")
+    height, width = image_shape
     for i, grasp in enumerate(grasps):
+        where = f"{spec!r}: detect returned"
         if not isinstance(grasp, Grasp):
-            raise InputError(f"{GRASP_FIELD}: {spec!r}: detect returned a list holding "
-                             f"{_describe_value(grasp)} at [{i}], not a list of Grasp")
+            raise BlockError(GRASP_FIELD, f"{where} a list holding {_describe_value(grasp)} at "
+                                          f"[{i}], not a list of Grasp")
+        for name in _GRASP_NUMBERS:
+            value = getattr(grasp, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise BlockError(GRASP_FIELD, f"{where} grasp [{i}] with {name} "
+                                              f"{_describe_value(value)}; it must be a real number")
+            if not math.isfinite(value):
+                raise BlockError(GRASP_FIELD, f"{where} grasp [{i}] with {name} {value}; it must "
+                                              f"be finite")
+        if not (-0.5 <= grasp.x <= width - 0.5 and -0.5 <= grasp.y <= height - 0.5):
+            raise BlockError(GRASP_FIELD, f"{where} grasp [{i}] centred at ({grasp.x:g}, "
+                                          f"{grasp.y:g}), outside the {width}x{height} image")
+        if not (grasp.width > 0 and grasp.height > 0):
+            raise BlockError(GRASP_FIELD, f"{where} grasp [{i}] of {grasp.width:g}x"
+                                          f"{grasp.height:g} pixels; its sides must be > 0")
+        if not isinstance(grasp.label, str):
+            raise BlockError(GRASP_FIELD, f"{where} grasp [{i}] labelled "
+                                          f"{_describe_value(grasp.label)}; a label is a str")
     return grasps
 
 
 def checked_caption(sentence, spec: str) -> str:
     """``sentence`` (what the ``caption`` of factory ``spec``'s block returned) if it is a str,
-    else an InputError naming ``captioner.factory`` and what was returned."""
+    else a ``BlockError`` naming ``captioner.factory`` and what was returned."""
     if not isinstance(sentence, str):
-        raise InputError(f"{CAPTION_FIELD}: {spec!r}: caption returned "
-                         f"{_describe_value(sentence)}, not a str")
+        raise BlockError(CAPTION_FIELD, f"{spec!r}: caption returned "
+                                        f"{_describe_value(sentence)}, not a str")
     return sentence
 
 

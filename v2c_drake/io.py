@@ -11,6 +11,33 @@ from collections.abc import Iterator, Mapping
 _UNFINISHED: set[pathlib.Path] = set()  # this process's temporary files of writes in progress
 
 
+def temporary_name(path: pathlib.Path) -> pathlib.Path:
+    """A fresh name beside ``path`` for its write in progress: hidden, random, with ``path``'s
+    suffix (writers that infer a format from it, OpenCV and torch, see the right one)."""
+    return path.with_name(f".{path.stem}.{secrets.token_hex(8)}.tmp{path.suffix}")
+
+
+def probe_writable(path: str | os.PathLike, folder: bool = False) -> None:
+    """Raises ``OSError`` unless ``path`` can be written as ``atomic_path`` would write it (or,
+    with ``folder``, unless a file can be written inside the folder ``path``), by creating that
+    file and every missing folder above it, then removing all of them: what a permission check
+    cannot tell (a read-only or virtual file system, a name too long) is found before the work."""
+    path = pathlib.Path(path)
+    target = path / ".probe" if folder else path
+    made = []
+    try:
+        for parent in reversed(target.parents):
+            if not parent.exists():
+                parent.mkdir()
+                made.append(parent)
+        tmp = temporary_name(target)
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        tmp.unlink()
+    finally:
+        for parent in reversed(made):
+            parent.rmdir()
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[pathlib.Path]:
     """Yields a temporary path beside ``path``; on success it is renamed onto ``path``.
@@ -20,7 +47,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[pathlib.Path]:
     """
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{secrets.token_hex(8)}.tmp{path.suffix}")
+    tmp = temporary_name(path)
     # A stop (SIGTERM in a worker, Ctrl-C: an exception raised between any two bytecodes, as a
     # signal mask cannot hold off in a process with more than one thread) may land before the
     # ``try`` or inside the ``finally``: the name is recorded before the file exists, so that

@@ -42,6 +42,10 @@ def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
+_SHARD = ("expected i/n, whole numbers with 0 <= i < n: part i of the work cut into n parts "
+          "(items i, i+n, i+2n, ...), e.g. 0/2 and 1/2 for two machines")
+
+
 def parse_shard(text: str | None) -> tuple[int, int]:
     """``--shard i/n`` (0 <= i < n) -> (i, n); None -> (0, 1). InputError otherwise."""
     if text is None:
@@ -49,9 +53,9 @@ def parse_shard(text: str | None) -> tuple[int, int]:
     try:
         i, n = (int(v) for v in text.split("/"))
     except ValueError:
-        raise InputError(f"--shard {text!r}: expected i/n with 0 <= i < n, e.g. 0/2") from None
+        raise InputError(f"--shard {text!r}: {_SHARD}") from None
     if not (n >= 1 and 0 <= i < n):
-        raise InputError(f"--shard {text!r}: expected i/n with 0 <= i < n, e.g. 0/2")
+        raise InputError(f"--shard {text!r}: {_SHARD}")
     return i, n
 
 

@@ -382,7 +382,11 @@ def _check_model_files(directives: list[ModelDirective], source: str) -> None:
             if not packages.Contains(package):
                 raise InputError(f"{source}: directives[{i}].{kind}.file: unknown package "
                                  f"{package!r}; allowed: v2c_drake_models")
-            file = pathlib.Path(packages.GetPath(package)) / relative
+            root = pathlib.Path(packages.GetPath(package)).resolve()
+            file = (root / relative).resolve()  # `..`, a symlink or an absolute part, followed
+            if not file.is_relative_to(root):
+                raise InputError(f"{source}: directives[{i}].{kind}.file: {url!r} leads outside the "
+                                 f"package {package!r} (to {file}); give a file inside it")
             if not file.is_file():
                 raise InputError(f"{source}: directives[{i}].{kind}.file: model file {url!r} not found")
 

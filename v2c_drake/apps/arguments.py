@@ -3,16 +3,15 @@ the command line is parsed, before any work starts.
 
 Each is an ``argparse`` ``type=``: a bad value makes the parser print one line naming the flag
 and what is allowed, with exit status 2. An output path is refused when it names a folder, when
-its suffix is not one the command writes, or when its folder cannot be made or written (the
-nearest folder that exists must be writable; missing folders are created when the file is
-written).
+its suffix is not one the command writes, or when it cannot be written there: the file (and
+any missing folder above it) is created and removed again, so that a read-only or virtual file
+system or a name too long is found before the work, not after it.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import os
 import pathlib
 from collections.abc import Callable
 
@@ -80,42 +79,84 @@ def add_device_argument(parser: argparse.ArgumentParser, runs: str, torchrun: bo
     parser.add_argument("--device", type=device, default="auto", help=help)
 
 
-def _writable_folder(path: pathlib.Path) -> None:
-    """The nearest existing folder of ``path`` is a writable directory."""
-    folder = path.parent
-    while not folder.exists():
-        folder = folder.parent
-    if not folder.is_dir():
-        raise argparse.ArgumentTypeError(f"{path}: {folder} is not a folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise argparse.ArgumentTypeError(f"{path}: cannot write in {folder}")
+def _probe(text: str, folder: bool) -> None:
+    """``text`` can be written (``io.probe_writable``): else one line saying why."""
+    from v2c_drake.io import probe_writable
+
+    try:
+        probe_writable(text, folder=folder)
+    except OSError as error:
+        raise _unwritable(text, error) from None
+
+
+def _unwritable(text: str, error: OSError) -> argparse.ArgumentTypeError:
+    return argparse.ArgumentTypeError(f"{_shown(text)}: cannot create a file there "
+                                      f"({error.strerror or type(error).__name__})")
+
+
+def _shown(text: str) -> str:
+    """``text`` as an error names it: whole, or its ends when it is very long."""
+    return text if len(text) <= 200 else f"{text[:80]}...{text[-80:]} ({len(text)} characters)"
 
 
 def output_file(*suffixes: str) -> Callable[[str], str]:
-    """A file the command writes, with one of ``suffixes`` (e.g. ".json")."""
+    """A file the command writes, with one of ``suffixes`` (e.g. ".json"), that can be written
+    there: a file is created at that place and removed again when the command line is read."""
     def check(text: str) -> str:
         path = pathlib.Path(text)
-        if path.is_dir():
-            raise argparse.ArgumentTypeError(f"{text}: is a folder; give a file name")
         if path.suffix.lower() not in suffixes:
-            raise argparse.ArgumentTypeError(f"{text}: expected a {' or '.join(suffixes)} file")
-        _writable_folder(path)
+            raise argparse.ArgumentTypeError(f"{_shown(text)}: expected a {' or '.join(suffixes)} file")
+        try:
+            if path.is_dir():
+                raise argparse.ArgumentTypeError(f"{_shown(text)}: is a folder; give a file name")
+            folder = next(parent for parent in path.parents if parent.exists())
+        except OSError as error:
+            raise _unwritable(text, error) from None
+        if not folder.is_dir():
+            raise argparse.ArgumentTypeError(f"{_shown(text)}: {folder} is not a folder")
+        _probe(text, folder=False)
         return text
     check.__name__ = f"{'/'.join(s.lstrip('.') for s in suffixes)} file"
     return check
 
 
 def output_folder(text: str) -> str:
-    """A folder the command writes into (made if missing)."""
+    """A folder the command writes into (made if missing), checked by writing a file into it."""
     path = pathlib.Path(text)
-    if path.exists() and not path.is_dir():
-        raise argparse.ArgumentTypeError(f"{text}: is a file; give a folder")
-    if path.is_dir():
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise argparse.ArgumentTypeError(f"{text}: cannot write in it")
-    else:
-        _writable_folder(path)
+    try:
+        if path.exists() and not path.is_dir():
+            raise argparse.ArgumentTypeError(f"{_shown(text)}: is a file; give a folder")
+        folder = next(parent for parent in (path, *path.parents) if parent.exists())
+    except OSError as error:
+        raise _unwritable(text, error) from None
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{_shown(text)}: {folder} is not a folder")
+    _probe(text, folder=True)
     return text
+
+
+def checked_output(text: str, *suffixes: str) -> str:
+    """``output_file(*suffixes)`` for a path the command computes (a default under out/): an
+    ``InputError`` naming it when it cannot be written."""
+    from v2c_drake.errors import InputError
+
+    try:
+        return output_file(*suffixes)(text)
+    except argparse.ArgumentTypeError as error:
+        raise InputError(str(error)) from None
+
+
+def block_name(*names: str) -> Callable[[str], str]:
+    """One of ``names`` (a built-in perception block) or ``module:name``, a factory of your own
+    (``v2c_drake.blocks``: imported and checked when the command starts)."""
+    def check(text: str) -> str:
+        module, colon, name = text.partition(":")
+        if text in names or (colon and name and all(part.isidentifier() for part in module.split("."))):
+            return text
+        raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from "
+                                         f"{', '.join(names)}, or give module:name)")
+    check.__name__ = "block"
+    return check
 
 
 def shift_names(figure: str | None) -> Callable[[str], tuple[str, ...]]:
@@ -137,4 +178,16 @@ class OneLineParser(argparse.ArgumentParser):
     ``-h`` still prints the usage. Its subcommands' parsers are of the same class."""
 
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {self._explained(message)}\n")
+
+    def _explained(self, message: str) -> str:
+        """``message``, with what a flag takes when its value is missing (argparse reads a value
+        that starts with '-', as in ``--shard -1/2``, as the next flag)."""
+        flag = message.removeprefix("argument ").removesuffix(": expected one argument")
+        if flag == message:
+            return message
+        for action in self._actions:
+            if action.option_strings and flag == "/".join(action.option_strings) and action.help:
+                return (f"{message}: {action.help.replace('%%', '%')} (a value starting with '-' "
+                        f"is given as {action.option_strings[-1]}=VALUE)")
+        return message

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from v2c_drake.apps.arguments import (add_device_argument, output_file, output_folder, positive_int, seed,
+from v2c_drake.apps.arguments import (add_device_argument, checked_output, output_file, output_folder, positive_int, seed,
                                       shift_names)
 from v2c_drake.cnet.maskers import MASKERS
 from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS, resolve
@@ -63,7 +63,7 @@ def _train_cnet(args: argparse.Namespace) -> None:
     recipe = with_flags(recipe, model=model, epochs=args.epochs, seed=args.seed, encoder=args.encoder,
                         backbone_weights=args.backbone_weights, masker=args.masker,
                         masker_weights=args.masker_weights)
-    out = args.out or f"out/{recipe.name}.pt"
+    out = args.out or checked_output(f"out/{recipe.name}.pt", ".pt")
     result = train_caption_model(args.data, out, recipe, device=args.device)
     if not is_main_process():
         return

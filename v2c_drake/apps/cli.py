@@ -14,7 +14,7 @@ import sys
 
 from v2c_drake.apps import (caption_commands, data_commands, detector_commands, gnet_commands,
                             grasp_commands, shift_commands, task_commands)
-from v2c_drake.apps.arguments import (OneLineParser, add_device_argument, device, output_file, output_folder,
+from v2c_drake.apps.arguments import (OneLineParser, add_device_argument, checked_output, device, output_file, output_folder,
                                       positive_seconds)
 from v2c_drake.errors import InputError
 from v2c_drake.io import remove_unfinished
@@ -31,7 +31,7 @@ def _simulate(args: argparse.Namespace) -> None:
     if args.meshcat:
         meshcat = Meshcat()
         print(f"Meshcat is live at {meshcat.web_url()}")
-    html = args.html or str(pathlib.Path("out") / f"{pathlib.Path(args.scenario).stem}_replay.html")
+    html = args.html or checked_output(f"out/{pathlib.Path(args.scenario).stem}_replay.html", ".html")
     result = simulate(scenario, duration=args.duration, html=html, meshcat=meshcat, video=args.video,
                       realtime=args.meshcat)
     print(f"Simulated {args.scenario} for {result.simulated_s:.1f} s in {result.wall_s:.1f} s "
@@ -59,8 +59,8 @@ def _run(args: argparse.Namespace) -> None:
         resolve_device(args.device)  # a GPU this machine lacks: one line before the run
         scenario = with_device(scenario, args.device)
     stem = pathlib.Path(args.scenario).stem
-    html = args.html or str(pathlib.Path("out") / f"{stem}_run.html")
-    sheet = args.sheet or str(pathlib.Path("out") / f"{stem}_sheet.png")
+    html = args.html or checked_output(f"out/{stem}_run.html", ".html")
+    sheet = args.sheet or checked_output(f"out/{stem}_sheet.png", ".png")
     meshcat = None
     if args.meshcat:
         meshcat = Meshcat()

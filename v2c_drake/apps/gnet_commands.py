@@ -6,7 +6,7 @@ import argparse
 import json
 import pathlib
 
-from v2c_drake.apps.arguments import (add_device_argument, nonnegative_int, output_file, output_folder,
+from v2c_drake.apps.arguments import (add_device_argument, checked_output, nonnegative_int, output_file, output_folder,
                                       positive_int, seed, shift_names)
 from v2c_drake.paths import CONFIGS_DIR, gnet_weights, resolve
 
@@ -39,7 +39,7 @@ def _train(args: argparse.Namespace) -> None:
                       optimizer=args.optimizer, init=args.init, split_by_category=args.split_by_category)
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    out = args.out or pathlib.Path("out") / f"gnet_{recipe.model.input}.pt"
+    out = args.out or checked_output(f"out/gnet_{recipe.model.input}.pt", ".pt")
     history = train(args.data, out, recipe, device=args.device, loader_workers=args.loader_workers)
     if not is_main_process():
         return

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from v2c_drake.apps.arguments import add_device_argument, output_file, output_folder, positive_int, seed, shift_names
+from v2c_drake.apps.arguments import (add_device_argument, block_name, output_file, output_folder, positive_int, seed,
+                                      shift_names)
 from v2c_drake.detectors import DETECTORS
 from v2c_drake.parallel import check_workers, parse_shard
 
@@ -34,9 +35,10 @@ def add_commands(data, train, evaluate, commands) -> None:
     grasp.add_argument("--trials", type=positive_int, default=120, help="number of trials, spread evenly "
                        "over the 12 graspable categories (default 120)")
     grasp.add_argument("--seed", type=seed, default=0, help="trial i uses seed SEED + i")
-    grasp.add_argument("--perception", default="oracle", choices=("oracle", "gnet", *DETECTORS),
-                       help="ground-truth grasps, the learned GNet, or a competing detector told where "
-                            "the object is by its true mask (oracle localisation; default oracle)")
+    grasp.add_argument("--perception", default="oracle", type=block_name("oracle", "gnet", *DETECTORS),
+                       help="ground-truth grasps, the learned GNet, a competing detector told where "
+                            "the object is by its true mask (oracle localisation; default oracle), or "
+                            "module:name, a factory of your own (a !PythonGrasps block)")
     grasp.add_argument("--input", default="rgbd", choices=("rgbd", "rgb"),
                        help="GNet's input images (default rgbd)")
     grasp.add_argument("--weights", help="GNet's or the detector's weights (default models/weights/"

@@ -12,8 +12,10 @@ Success (the paper's criterion): the object is grasped, raised by at least ``rai
 there for more than ``hold_s`` seconds of simulated time. A failure's reason is one of
 ``ik_failed`` (no plan: a keyframe without an IK solution, or the object not seen),
 ``collision`` (the object was not raised and the arm knocked another object), ``missed`` (the
-object was not raised), ``slipped`` (raised, then lost during the hold) and ``simulator_error``
-(Drake's simulator raised; its message is kept).
+object was not raised), ``slipped`` (raised, then lost during the hold), ``simulator_error``
+(Drake's simulator raised; its message is kept) and ``block_error`` (a grasp detector of your
+own, ``--perception module:name``, raised or returned grasps that are not valid; the one line
+that says so is kept).
 
 Held-out shifts (``v2c_drake.shifts``: camera, lighting, clutter) change the scene of every
 trial by ``scenario.shifted_scenario``, from the trial's seed; the nominal draws stay the same.
@@ -40,14 +42,15 @@ from systems.pick_place_planner import FAILED
 from v2c_drake import labels
 from v2c_drake.apps.diagrams import make_pick_place_diagram
 from v2c_drake.detectors import DETECTORS, TITLES, load_detector, weights_path
-from v2c_drake.errors import InputError
+from v2c_drake.blocks import make_grasp_block
+from v2c_drake.errors import BlockError, InputError
 from v2c_drake.io import write_text_atomic
 from v2c_drake.parallel import worker_pool
 from v2c_drake.paths import DEFAULT_SCENARIO, gnet_weights, resolve
 from v2c_drake.planning.plan import PickUp
 from v2c_drake.progress import progress_bar
-from v2c_drake.scenario import (DetectorGrasps, GNetGrasps, GraspDetector, ObjectConfig, OracleGrasps, Scenario,
-                                footprint_fits_table, load_scenario, shifted_scenario)
+from v2c_drake.scenario import (DetectorGrasps, GNetGrasps, GraspDetector, ObjectConfig, OracleGrasps,
+                                PythonGrasps, Scenario, footprint_fits_table, load_scenario, shifted_scenario)
 from v2c_drake.shifts import check_shifts
 
 
@@ -165,6 +168,8 @@ def run_trial(category: str, seed: int, grasp_detector: GraspDetector,
     except RuntimeError as error:  # the simulator gave up (e.g. the contact solver failed)
         return TrialResult(category, seed, False, "simulator_error", 0.0,
                            " ".join(str(error).split())[:300])
+    except BlockError as error:  # a !PythonGrasps block raised or returned bad grasps
+        return TrialResult(category, seed, False, "block_error", 0.0, str(error)[:300])
     finally:
         if meshcat is not None and html is not None:
             meshcat.StopRecording()
@@ -177,12 +182,16 @@ def run_trial(category: str, seed: int, grasp_detector: GraspDetector,
 def grasp_detector_for(perception: str, input_kind: str, weights: str | None = None,
                        flag: str = "--weights") -> GraspDetector:
     """The grasp detector config of ``--perception`` / ``--input`` (GNet's only) / ``weights``
-    (the command's ``flag``); InputError when unusable. A competing detector
+    (the command's ``flag``); InputError when unusable. "module:name" is a ``!PythonGrasps``
+    block (called with no args), made once here so that a factory that fails is one line. A competing detector
     (``detectors.DETECTORS``, under the oracle-localisation protocol) is loaded here once, so a
     missing or unreadable weights file (default ``models/weights/<detector>.pt``, which no
     release ships yet) is one line before any trial runs."""
     if perception == "oracle":
         return OracleGrasps()
+    if ":" in perception:  # a factory of your own: imported, called and checked here, once
+        make_grasp_block(perception, {})
+        return PythonGrasps(factory=perception)
     if perception in DETECTORS:
         path = weights_path(perception, weights)
         if not path.is_file():
@@ -288,6 +297,7 @@ def run_grasp_trials(trials: int, seed: int, grasp_detector: GraspDetector, json
     key = type(grasp_detector).__name__ + (
         f":{grasp_detector.input}:{grasp_detector.weights}" if isinstance(grasp_detector, GNetGrasps)
         else f":{grasp_detector.detector}:{grasp_detector.weights}" if isinstance(grasp_detector, DetectorGrasps)
+        else f":{grasp_detector.factory}" if isinstance(grasp_detector, PythonGrasps)
         else "") + (f"|shifts:{','.join(shifts)}" if shifts else "")
     done: dict[tuple[str, int], TrialResult] = {}
     if log.is_file():

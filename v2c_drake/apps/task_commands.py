@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from v2c_drake.apps.arguments import add_device_argument, output_file, positive_int, seed, shift_names
+from v2c_drake.apps.arguments import add_device_argument, block_name, output_file, positive_int, seed, shift_names
 from v2c_drake.detectors import DETECTORS
 from v2c_drake.parallel import check_workers, parse_shard
 
@@ -45,9 +45,12 @@ def add_commands(data, train, evaluate, commands) -> None:
     tasks = evaluate.add_parser("tasks", help="imitation trials: demonstrate, caption, execute")
     tasks.add_argument("--tasks", type=positive_int, default=20, help="number of tasks (default 20)")
     tasks.add_argument("--seed", type=seed, default=0, help="task i uses seed SEED + i")
-    tasks.add_argument("--captioner", default="cnet", choices=("cnet", "v2c", "oracle"))
-    tasks.add_argument("--perception", default="gnet", choices=("gnet", "oracle", *DETECTORS),
-                       help="the grasps: gnet (default), oracle, or a competing detector (oracle localisation)")
+    tasks.add_argument("--captioner", default="cnet", type=block_name("cnet", "v2c", "oracle"),
+                       help="the captions: cnet (default), v2c, oracle, or module:name, a factory of your "
+                            "own (a !PythonCaption block)")
+    tasks.add_argument("--perception", default="gnet", type=block_name("gnet", "oracle", *DETECTORS),
+                       help="the grasps: gnet (default), oracle, a competing detector (oracle localisation), "
+                            "or module:name, a factory of your own (a !PythonGrasps block)")
     tasks.add_argument("--input", default="rgbd", choices=("rgbd", "rgb"),
                        help="GNet's input images (default rgbd)")
     tasks.add_argument("--json", type=output_file(".json"), help="write the results here")

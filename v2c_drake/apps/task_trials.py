@@ -4,7 +4,10 @@ Each task is a fresh table drawn with its seed: even seeds are stacking tasks (o
 another), odd seeds put a fruit into a cup or onto a plate, with two or three distractors at
 random reachable places. A person's demonstration of the task is rendered, captioned, and
 carried out by the robot (``v2c_drake.apps.run``); the task succeeds when the object ends on/in
-its target. Failures are attributed to a stage: caption, interpreter, grasp or place. Held-out
+its target. Failures are attributed to a stage: caption, interpreter, grasp or place; a block of
+your own (``--captioner``/``--perception module:name``) that raises or returns what it may not
+fails its task at the caption or grasp stage with that one line as the reason, and the other
+tasks go on. Held-out
 shifts (``v2c_drake.shifts``: camera, demo_camera, lighting, clutter, noise, speed, hand) change
 every task's scene and demonstration by ``scenario.shifted_scenario``, from the task's seed.
 """
@@ -21,14 +24,16 @@ import numpy as np
 from v2c_drake import labels
 from v2c_drake.apps.grasp_trials import grasp_detector_for
 from v2c_drake.apps.run import run_scenario
+from v2c_drake.blocks import GRASP_FIELD, make_caption_block
 from v2c_drake.commands import Command
+from v2c_drake.errors import BlockError
 from v2c_drake.io import write_text_atomic
 from v2c_drake.parallel import worker_pool
 from v2c_drake.cnet.inference import VideoCaptioner
 from v2c_drake.paths import DEFAULT_SCENARIO, resolve
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (Captioner, CNetCaption, DemonstrationConfig, GraspDetector, ObjectConfig,
-                                OracleCaption, OracleGrasps, PlacementRegion, Scenario, V2CCaption,
+                                OracleCaption, OracleGrasps, PlacementRegion, PythonCaption, Scenario, V2CCaption,
                                 load_scenario, on_device, shifted_scenario)
 from v2c_drake.shifts import check_shifts
 from v2c_drake.training import resolve_device
@@ -50,9 +55,14 @@ class CaptionWeights:
 
 
 def caption_block(captioner: str, weights: CaptionWeights = CaptionWeights(), device: str = "cpu") -> Captioner:
-    """The captioner block for ``--captioner cnet|v2c|oracle`` with ``weights``, on ``device``."""
+    """The captioner block for ``--captioner cnet|v2c|oracle`` with ``weights``, on ``device``;
+    "module:name" is a ``!PythonCaption`` block (called with no args), made once here so that a
+    factory that fails is one line before the first task."""
     if captioner == "oracle":
         return OracleCaption()
+    if ":" in captioner:
+        make_caption_block(captioner, {})
+        return PythonCaption(factory=captioner)
     given = {"weights": weights.model, "encoder": weights.encoder, "masker_weights": weights.masker}
     return CAPTIONERS[captioner](**{k: v for k, v in given.items() if v is not None}, device=device)
 
@@ -93,7 +103,13 @@ def _run_task(task_seed: int, captioner: Captioner, detector: GraspDetector,
               shifts: tuple[str, ...] = ()) -> tuple[int, dict]:
     """One imitation task (in this process or a worker's): its seed and its outcome."""
     scenario = task_scenario(task_seed, captioner, detector, _base_scenario(), shifts)
-    report = run_scenario(scenario, f"task {task_seed}", log=lambda *_: None)
+    demonstrated = scenario.demonstrations[0].command
+    try:
+        report = run_scenario(scenario, f"task {task_seed}", log=lambda *_: None)
+    except BlockError as error:  # a block of your own raised or returned what it may not
+        stage = "grasp" if error.field == GRASP_FIELD else "caption"
+        return task_seed, {"seed": task_seed, "success": False, "stage": stage, "reason": str(error),
+                           "demonstrated": demonstrated, "understood": ""}
     step = report.steps[0]
     return task_seed, {"seed": task_seed, "success": report.success, "stage": step.stage,
                        "reason": step.reason, "demonstrated": step.demonstrated,
@@ -122,7 +138,7 @@ def run_task_trials(tasks: int, seed: int, captioner: str, perception: str,
     resolve_device(device)  # a GPU this machine lacks: one line before the first task
     detector = on_device(grasp_detector_for(perception, input_kind, grasp_weights, flag="--grasp-weights"), device)
     caption = caption_block(captioner, caption_weights, device)
-    if captioner != "oracle":  # weights that cannot be read: one line before the first task
+    if captioner in CAPTIONERS:  # weights that cannot be read: one line before the first task
         VideoCaptioner.load(resolve(caption.weights), resolve(caption.encoder),
                             masker_weights=resolve(caption.masker_weights))
     seeds = [seed + i for i in range(shard[0], tasks, shard[1])]
