@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import json
 import pathlib
+import pickle
 import shutil
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
 from v2c_drake.apps import cli
+from v2c_drake.data.iit_v2c import Clip, write_annotations
 from v2c_drake.paths import DEFAULT_SCENARIO, SHIPPED_WEIGHTS
+from v2c_drake.training import checkpoint_path
 from v2c_drake.video import write_video
 
 GOOD = str(DEFAULT_SCENARIO)
@@ -71,6 +75,50 @@ def inputs(tmp_path_factory, scenario_yaml) -> pathlib.Path:
               "failures_by_reason": {}, "failures": []}
     (d / "whole.json").write_text(json.dumps(report))
     (d / "shard0.json").write_text(json.dumps({**report, "shard": "0/2"}))
+    # hostile model paths: out of the package by `..` and by an absolute part
+    for name, url in (("dotdot_model", "package://v2c_drake_models/../../../../../etc/passwd"),
+                      ("absolute_model", "package://v2c_drake_models//etc/passwd")):
+        (d / f"{name}.yaml").write_text(_replaced(
+            scenario_yaml(), "file: package://v2c_drake_models/station.dmd.yaml", f"file: {url}"))
+    # what a person may mistype in a scenario
+    (d / "words_for_number.yaml").write_text(_replaced(scenario_yaml(), "simulation_duration: 5.0",
+                                                       "simulation_duration: five"))
+    (d / "words_in_xy.yaml").write_text(scenario_yaml(objects="- {category: red_block, xy: [a, b]}\n"))
+    (d / "objects_as_text.yaml").write_text(_replaced(scenario_yaml(), "objects:\n", "objects: lots\nunused:\n"))
+    (d / "demos_as_number.yaml").write_text(scenario_yaml(demonstrations=()).replace(
+        "demonstrations: []", "demonstrations: 3"))
+    (d / "missing_gpu.yaml").write_text(scenario_yaml(grasp_detector="!GNetGrasps {device: 'cuda:7'}"))
+    (d / "huge_time_step.yaml").write_text(scenario_yaml() + "plant_config: {time_step: 10}\n")
+    pickle.dump({"weights": [1, 2]}, (d / "raw.pickle.pt").open("wb"), protocol=4)
+    (d / "raw_weights.yaml").write_text(scenario_yaml(grasp_detector=f"!GNetGrasps {{weights: {d}/raw.pickle.pt}}"))
+    (d / "picture_as_video.yaml").write_text(_replaced(
+        scenario_yaml(), "- command: righthand stack red_block on blue_block",
+        "- {command: righthand stack red_block on blue_block, video: d/picture.png}"))  # from the test's folder
+    write_video(d / "clip.mp4", np.zeros((30, 32, 32, 3), np.uint8))  # as many frames as CNet samples
+    png = (d / "trunc.png")
+    ok, data = cv2.imencode(".png", np.full((40, 40, 3), 128, np.uint8))
+    png.write_bytes(data.tobytes()[:60])  # a PNG cut short: libpng's own line would come first
+    checkpoint_path(d / "resumed.pt").write_bytes(b"PK\x03\x04 cut short")
+    # a GNet set whose only image lacks its PNGs, and one holding PNGs without their record
+    record = {"index": 0, "seed": 0, "split": "test", "width": 8, "height": 6, "camera": {}, "objects": []}
+    for name in ("pngless_set", "orphan_set"):
+        (d / name).mkdir()
+        (d / name / "000000.json").write_text(json.dumps(record))
+    for kind, image in (("rgb", np.zeros((6, 8, 3), np.uint8)), ("depth", np.zeros((6, 8), np.uint16)),
+                        ("class", np.zeros((6, 8), np.uint8)), ("instance", np.zeros((6, 8), np.uint16))):
+        cv2.imwrite(str(d / "orphan_set" / f"000000_{kind}.png"), image)
+    cv2.imwrite(str(d / "orphan_set" / "000001_rgb.png"), np.zeros((6, 8, 3), np.uint8))
+    # demonstration sets: a clip whose video is broken, and a clip annotated without its record
+    for name, clips in (("broken_demos", ["demo_00000"]), ("recordless_demos", ["demo_00000", "demo_00001"])):
+        (d / name / "clips").mkdir(parents=True)
+        for split in ("train", "val"):
+            (d / name / f"{split}.txt").write_text("")
+        write_annotations(d / name / "test.txt", [Clip(c, 0, 29, "lefthand wait") for c in clips])
+        (d / name / "clips" / "demo_00000.json").write_text(json.dumps({"clip_id": "demo_00000", "num_frames": 30}))
+        for which in ("first", "last"):
+            cv2.imwrite(str(d / name / "clips" / f"demo_00000_{which}.png"), np.zeros((32, 32), np.uint8))
+        write_video(d / name / "clips" / "demo_00000.mp4", np.zeros((30, 32, 32, 3), np.uint8))
+    (d / "broken_demos" / "clips" / "demo_00000.mp4").write_bytes(b"\x00" * 100)
     return d
 
 
@@ -202,12 +250,57 @@ CASES = {
     "detect: NaN scenario": ("detect {d}/nan_xy.yaml --out {d}/o.png", "objects[0].xy[0]"),
     "caption: missing video": ("caption {d}/none.mp4", "none.mp4: no such video file"),
     "caption: not a video": ("caption {d}/not_a_video.mp4", "not_a_video.mp4"),
-    "caption: garbage weights": ("caption {d}/short.mp4 --weights {d}/garbage.pt", "garbage.pt"),
-    "caption: key-less weights": ("caption {d}/short.mp4 --weights {d}/keyless.pt", "keyless.pt"),
-    "caption: ground truth without masks": ("caption {d}/short.mp4 --masker ground_truth", "short_first.png"),
+    "caption: garbage weights": ("caption {d}/clip.mp4 --weights {d}/garbage.pt", "garbage.pt"),
+    "caption: key-less weights": ("caption {d}/clip.mp4 --weights {d}/keyless.pt", "keyless.pt"),
+    "caption: ground truth without masks": ("caption {d}/clip.mp4 --masker ground_truth", "clip_first.png"),
     # v2c reproduce
     "reproduce: unknown step": ("reproduce --quick --out {d}/r --stop-after lunch", "--stop-after 'lunch'"),
     "reproduce: out is a file": ("reproduce --out {d}/a_file", "is a file; give a folder"),
+    # outputs that cannot be written, found before the work (a virtual file system, a long name)
+    "simulate: html under /proc": ("simulate " + GOOD + " --html /proc/x.html", "/proc/x.html: cannot create a file there"),
+    "simulate: video under /proc": ("simulate " + GOOD + " --video /proc/x.mp4", "/proc/x.mp4: cannot create a file there"),
+    "run: json under /proc": ("run " + GOOD + " --json /proc/x.json", "/proc/x.json: cannot create a file there"),
+    "run: json name of 5,000 characters": ("run " + GOOD + " --json {d}/" + "n" * 5000 + ".json", "characters): cannot create a file there (File name too long)"),
+    "detect: out under /proc": ("detect " + GOOD + " --out /proc/x.png", "/proc/x.png: cannot create a file there"),
+    "eval grasp: json under /proc": ("eval grasp --json /proc/x.json", "/proc/x.json: cannot create a file there"),
+    "diagram: out under /proc": ("diagram " + GOOD + " --out /proc/x.svg", "/proc/x.svg: cannot create a file there"),
+    "data gnet: out under /proc": ("data gnet --out /proc/x --images 1", "/proc/x: cannot create a file there"),
+    "eval gnet: json under /proc": ("eval gnet --data {d}/keyless_set --json /proc/x.json", "/proc/x.json: cannot create a file there"),
+    "train gnet: out under /proc": ("train gnet --data {d}/keyless_set --out /proc/x.pt", "/proc/x.pt: cannot create a file there"),
+    # model files outside the package, however spelled
+    "run: model path with ..": ("run {d}/dotdot_model.yaml", "leads outside the package 'v2c_drake_models' (to /etc/passwd)"),
+    "run: absolute model path in a package": ("run {d}/absolute_model.yaml", "leads outside the package 'v2c_drake_models' (to /etc/passwd)"),
+    # blocks of one's own in the trials; the standard library is no perception factory
+    "eval tasks: standard-library perception": ("eval tasks --perception os:makedirs", "'os:makedirs' is in Python's standard library"),
+    "eval grasp: perception that cannot be imported": ("eval grasp --perception no_such_pkg:make --json {d}/g.json", "cannot import 'no_such_pkg'"),
+    # counts past their limits; workers past what the machine can run
+    "eval grasp: a trillion trials": ("eval grasp --trials 1000000000000 --json {d}/g.json", "--trials: expected at most 100,000"),
+    "data gnet: a trillion images": ("data gnet --out {d}/set --images 1000000000000 --workers 1", "--images: expected at most 1,000,000"),
+    "data demos: a million clips": ("data demos --out {d}/demos --clips 1000000", "--clips: expected at most 100,000"),
+    "eval tasks: a million tasks": ("eval tasks --tasks 1000000", "--tasks: expected at most 100,000"),
+    "data demos: a thousand workers": ("data demos --out {d}/demos --clips 2 --workers 1000", "--workers 1000: at most"),
+    # found before the work, not after it
+    "train gnet: a checkpoint cut short": ("train gnet --data {d}/keyless_set --out {d}/resumed.pt", "resumed.pt.ckpt: unreadable training checkpoint"),
+    "eval gnet: an image without its PNGs": ("eval gnet --data {d}/pngless_set --json {d}/e.json", "000000_rgb.png: missing (and 3 more problems"),
+    "eval gnet: PNGs without their record": ("eval gnet --data {d}/orphan_set --json {d}/e.json", "000001.json: missing (image 1 is incomplete"),
+    "eval detector: PNGs without their record": ("eval detector --detector gnet --data {d}/orphan_set --json {d}/e.json", "000001.json: missing"),
+    "eval caption: a broken video": ("eval caption --data {d}/broken_demos --json {d}/c.json", "demo_00000.mp4: 0 frames decoded, the record says 30"),
+    "eval caption: a clip without its record": ("eval caption --data {d}/recordless_demos --json {d}/c.json", "demo_00001.json: missing (the clip is annotated"),
+    "run: a raw pickle for weights": ("run {d}/raw_weights.yaml", "raw.pickle.pt: not a readable GNet weights file"),
+    "run: a picture for a video": ("run {d}/picture_as_video.yaml", "demonstrations[0].video: d/picture.png: not a video file"),
+    "caption: a picture": ("caption {d}/picture.png", "picture.png: not a video file; expected an .mp4 or .avi file"),
+    "caption: fewer frames than CNet samples": ("caption {d}/short.mp4", "short.mp4: a video of 4 frames; a demonstration needs at least 30"),
+    "run: a ten-second time step": ("run {d}/huge_time_step.yaml", "plant_config.time_step: must be"),
+    # messages that name the field
+    "run: words for a number": ("run {d}/words_for_number.yaml", "simulation_duration: expected a number, got 'five'"),
+    "run: words in xy": ("run {d}/words_in_xy.yaml", "objects[0].xy[0]: expected a number, got 'a'"),
+    "run: objects as text": ("run {d}/objects_as_text.yaml", "objects: expected a list, got 'lots'"),
+    "run: demonstrations as a number": ("run {d}/demos_as_number.yaml", "demonstrations: expected a list, got 3"),
+    "run: a GPU this machine lacks": ("run {d}/missing_gpu.yaml", "grasp_detector.device: device 'cuda:7'"),
+    "eval grasp: a negative shard": ("eval grasp --shard -1/2 --json {d}/g.json", "i/n: run only the trials whose index % n == i (a value starting with '-' is given as --shard=VALUE)"),
+    "eval grasp: a negative shard given whole": ("eval grasp --shard=-1/2 --json {d}/g.json", "part i of the work cut into n parts"),
+    "detect: a PNG cut short": ("detect {d}/trunc.png --out {d}/o.png", "trunc.png: not a readable image"),
+    "caption: a video that is no video": ("caption {d}/not_a_video.mp4", "not_a_video.mp4: not a readable video"),
     # no such command or flag
     "unknown command": ("fly", "invalid choice: 'fly'"),
     "unknown flag": ("eval grasp --speed 3 --json {d}/g.json", "unrecognized arguments: --speed 3"),
@@ -219,16 +312,16 @@ def _listing(folder: pathlib.Path) -> dict[str, int]:
 
 
 @pytest.mark.parametrize("case", CASES, ids=list(CASES))
-def test_bad_input_is_one_line_exit_2_and_nothing_written(case, inputs, tmp_path, monkeypatch, capsys):
+def test_bad_input_is_one_line_exit_2_and_nothing_written(case, inputs, tmp_path, monkeypatch, capfd):
     command, expected = CASES[case]
     d = tmp_path / "d"
     shutil.copytree(inputs, d)
     monkeypatch.chdir(tmp_path)  # default outputs (out/...) would land here
     before = _listing(tmp_path)
     assert cli.main(command.format(d=d).split()) == 2
-    err = capsys.readouterr().err
+    err = capfd.readouterr().err  # file descriptor 2: the C libraries' lines too
     assert err.count("\n") == 1 and err.startswith("v2c"), err
-    assert expected in err, err
+    assert expected.format(d=d) in err, err
     assert _listing(tmp_path) == before, "the command wrote files"
 
 

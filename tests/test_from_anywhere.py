@@ -23,7 +23,7 @@ def _v2c(args: list[str], cwd: pathlib.Path) -> subprocess.CompletedProcess:
 
 def test_caption_uses_the_shipped_weights_from_anywhere(tmp_path):
     rng = np.random.default_rng(0)
-    frames = rng.integers(0, 256, (8, 120, 120, 3), dtype=np.uint8)
+    frames = rng.integers(0, 256, (30, 120, 120, 3), dtype=np.uint8)  # the 30 CNet samples
     write_video(tmp_path / "clip.mp4", frames)
     result = _v2c(["caption", "clip.mp4"], tmp_path)
     assert result.returncode == 0, result.stderr

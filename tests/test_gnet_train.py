@@ -317,6 +317,18 @@ def test_stages_start_from_the_stage_before(data, tmp_path):
     assert not any(m.startswith(("epoch", "classifier epoch")) for m in messages)
 
 
+@pytest.mark.parametrize("content", [b"PK\x03\x04 truncated", b"cos\nsystem\n(S'touch pwned'\ntR."],
+                         ids=["truncated", "code-carrying pickle"])
+def test_a_later_stage_s_bad_checkpoint_is_refused_before_any_stage_trains(data, tmp_path, content, capsys):
+    two = dataclasses.replace(recipe(Run(1)), stages=(Stage("first", (Run(1),)), Stage("second", (Run(1, 1),))))
+    out = tmp_path / "g.pt"
+    checkpoint_path(out).write_bytes(content)
+    with pytest.raises(InputError, match=r"g\.pt\.ckpt: unreadable training checkpoint"):
+        train(data, out, two, **QUIET)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["g.pt.ckpt"]  # the first stage never ran
+    assert not (tmp_path / "pwned").exists()
+
+
 def _write_tiny_recipe(path, **changes) -> None:
     """configs/gnet_rgbd.yaml with the tiny networks, one short stage, and ``changes`` (dotted
     keys)."""

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 
-from v2c_drake.apps import cli, reproduce
+import pytest
+
+from v2c_drake.apps import cli, reproduce, shift_eval
 
 
 def test_every_step_is_a_v2c_command_line(tmp_path):
@@ -71,3 +73,43 @@ def test_an_unknown_step_is_one_line(tmp_path, capsys):
     assert cli.main(["reproduce", "--out", str(tmp_path / "r"), "--stop-after", "lunch"]) == 2
     assert "--stop-after 'lunch': allowed data_gnet" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+@pytest.fixture(scope="module")
+def real_reports(tmp_path_factory):
+    """The results folder of a reproduction at the smallest sizes: each evaluation's report as
+    its own `v2c eval ...` command writes it (the shipped weights; the shift suite's steps
+    stubbed, its report written by the suite itself)."""
+    root = tmp_path_factory.mktemp("reports")
+    gnet, demos, results = root / "gnet", root / "demos", root / "results"
+    commands = [
+        f"data gnet --out {gnet} --images 2 --workers 1",
+        f"eval gnet --data {gnet} --split all --json {results}/gnet_rgbd.json",
+        f"eval detector --detector gnet --data {gnet} --split all --json {results}/detector_gnet.json",
+        f"eval detector --detector hybrid --data {gnet} --split all --json {results}/detector_hybrid.json",
+        f"eval grasp --trials 1 --workers 1 --json {results}/grasp_oracle.json",
+        f"data demos --out {demos} --clips 2 --workers 1",
+        f"eval caption --data {demos} --split all --json {results}/captions.json",
+        f"eval tasks --tasks 1 --workers 1 --captioner oracle --perception oracle --json {results}/tasks_cnet_gnet.json",
+    ]
+    for command in commands:
+        assert cli.main(command.split()) == 0, command
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(shift_eval, "run_step", lambda condition, figure, *_: {
+            "gnet": {"rectangle_accuracy": 0.5, "class_accuracy": 0.5}, "grasp": {"success_rate": 1.0},
+            "imitation": {"success_rate": 1.0},
+            "caption": {"cnet_exact": 0.9, "cnet_bleu4": 0.8, "v2c_exact": 0.2, "v2c_bleu4": 0.1}}[figure])
+        assert cli.main(f"eval shifts --json {results}/shifts.json --images 1 --grasp-trials 1 --tasks 1 "
+                        f"--clips 1 --shift camera --workers 1".split()) == 0
+    return root
+
+
+def test_the_tables_are_written_from_every_evaluation_s_real_report(real_reports):
+    reproduce.write_tables(real_reports)
+    table = (real_reports / "results.md").read_text()
+    for section in ("## GNet, held-out images", "## Grasp trials", "## Table I: grasp detectors",
+                    "## Captions (2 all clips)", "## Imitation", "## Shift suite"):
+        assert section in table, section
+    assert "| model |" not in table  # the caption report's model names are no figure
+    assert "| Bleu_4 |" in table and "| exact |" in table
+    assert "| Hybrid Grasp |" in table and "| GNet-RGBD |" in table

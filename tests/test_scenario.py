@@ -151,3 +151,34 @@ def test_run_on_a_gpu_this_machine_lacks_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no CUDA device here" in err
     assert not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.parametrize("name, url", [
+    ("dotdot", "package://v2c_drake_models/../../../../../etc/passwd"),
+    ("absolute", "package://v2c_drake_models//etc/passwd"),
+    ("symlink", "package://v2c_drake_models/evil.dmd.yaml"),
+    ("symlinked folder", "package://v2c_drake_models/linked/passwd"),
+])
+def test_a_model_path_leading_out_of_its_package_is_refused(name, url, tmp_path, monkeypatch):
+    from pydrake.multibody.parsing import PackageMap
+
+    from v2c_drake import scenario
+
+    package = tmp_path / "package"  # a package like models/, with links out of it
+    package.mkdir()
+    (package / "package.xml").write_text(
+        '<?xml version="1.0"?>\n<package format="2"><name>v2c_drake_models</name></package>\n')
+    (package / "station.dmd.yaml").write_text("directives: []\n")
+    (package / "evil.dmd.yaml").symlink_to("/etc/passwd")
+    (package / "linked").symlink_to("/etc")
+
+    def package_map() -> PackageMap:
+        packages = PackageMap()
+        packages.AddPackageXml(str(package / "package.xml"))
+        return packages
+
+    monkeypatch.setattr(scenario, "package_map", package_map)
+    load_scenario_text(STATION)  # a file inside the package passes
+    with pytest.raises(InputError, match=r"directives\[0\]\.add_directives\.file: .* leads outside the "
+                                         r"package 'v2c_drake_models' \(to /etc/passwd\)"):
+        load_scenario_text(STATION.replace("package://v2c_drake_models/station.dmd.yaml", url))

@@ -1,4 +1,5 @@
-"""Atomic file writes: a reader never sees a half-written file, an interrupted job leaves none."""
+"""Atomic file writes: a reader never sees a half-written file, an interrupted job leaves none;
+and the checks around them (``probe_writable``, ``native_stderr_silenced``)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import contextlib
 import os
 import pathlib
 import secrets
+import sys
 from collections.abc import Iterator, Mapping
 
 _UNFINISHED: set[pathlib.Path] = set()  # this process's temporary files of writes in progress
@@ -36,6 +38,22 @@ def probe_writable(path: str | os.PathLike, folder: bool = False) -> None:
     finally:
         for parent in reversed(made):
             parent.rmdir()
+
+
+@contextlib.contextmanager
+def native_stderr_silenced() -> Iterator[None]:
+    """Points file descriptor 2 at /dev/null while the block runs: what the C libraries under
+    OpenCV print there themselves (libpng's "Read Error", ffmpeg's "moov atom not found") when
+    they meet a broken file, which the caller reports in its own one line."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 @contextlib.contextmanager

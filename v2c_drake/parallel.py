@@ -59,12 +59,20 @@ def parse_shard(text: str | None) -> tuple[int, int]:
     return i, n
 
 
+MAX_WORKERS_PER_CORE = 4  # more processes only contend for the cores and the memory
+
+
 def check_workers(workers: int | None) -> int:
-    """``--workers`` -> a worker count: None -> one per core; InputError below 1."""
+    """``--workers`` -> a worker count: None -> one per core; InputError below 1 or above
+    ``MAX_WORKERS_PER_CORE`` per core (each worker holds its own renderer and networks)."""
     if workers is None:
         return default_workers()
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
+    most = MAX_WORKERS_PER_CORE * default_workers()
+    if workers > most:
+        raise InputError(f"--workers {workers}: at most {most} on this machine ({MAX_WORKERS_PER_CORE} "
+                         f"per core; more only contend for the cores and the memory)")
     return workers
 
 

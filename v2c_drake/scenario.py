@@ -37,6 +37,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.paths import MODELS_PACKAGE_XML, SHIPPED_WEIGHTS, resolve
 from v2c_drake.shifts import (CameraShift, ClutterShift, check_shifts, held_out, intensity_factor, moved_camera,
                               shift_rng, side_light)
+from v2c_drake.video import check_video
 
 # The table top in the world frame (metres): the robot stands at the origin near its back edge.
 TABLE_X = (-0.35, 1.05)
@@ -179,6 +180,9 @@ GraspDetector = typing.Union[OracleGrasps, GNetGrasps, PythonGrasps, DetectorGra
 Captioner = typing.Union[OracleCaption, CNetCaption, V2CCaption, PythonCaption]
 
 
+MAX_TIME_STEP = 0.01  # s; the grasp trials hold their objects up to 0.02 s and drop them at 0.05
+
+
 def _default_plant_config() -> MultibodyPlantConfig:
     return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="lagged",
                                 contact_model="point")
@@ -246,10 +250,110 @@ def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (yaml.YAMLError, RuntimeError, ValueError, TypeError, AssertionError) as error:
-        message = " ".join(str(error).split()) or type(error).__name__
+        where = _misfit(text)  # Drake's message names no field: find the one at fault
+        message = where or " ".join(str(error).split()) or type(error).__name__
         raise InputError(f"{source}: malformed scenario: {message}") from None
     check_scenario(scenario, source=source)
     return shifted_scenario(scenario, scenario.shifts) if scenario.shifts else scenario
+
+
+class _Tagged(typing.NamedTuple):
+    """A YAML node with a tag (``!GNetGrasps {...}``): the tag's name and the node's value."""
+
+    tag: str
+    value: object
+
+
+class _AnyTagLoader(yaml.SafeLoader):
+    """Reads any scenario YAML as plain data, tags kept (``_Tagged``), for ``_misfit``."""
+
+
+def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> _Tagged:
+    if isinstance(node, yaml.MappingNode):
+        return _Tagged(suffix, loader.construct_mapping(node, deep=True))
+    if isinstance(node, yaml.SequenceNode):
+        return _Tagged(suffix, loader.construct_sequence(node, deep=True))
+    return _Tagged(suffix, loader.construct_scalar(node))
+
+
+_AnyTagLoader.add_multi_constructor("!", _construct_tagged)
+
+
+def _misfit(text: str) -> str | None:
+    """Where the scenario YAML ``text`` does not fit the Scenario schema, as "path: what is
+    allowed, got what" (None when it cannot tell: Drake's own message is given then)."""
+    try:
+        data = yaml.load(text, Loader=_AnyTagLoader)
+    except yaml.YAMLError:
+        return None
+    return _fit(data, Scenario, "") if isinstance(data, dict) else None
+
+
+def _fields(schema) -> dict | None:
+    """Field name -> type of a dataclass or of a Drake config struct (``__fields__``)."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    if isinstance(getattr(schema, "__fields__", None), tuple):
+        return {f.name: f.type for f in schema.__fields__}
+    return None
+
+
+def _fit(value, schema, path: str) -> str | None:
+    """The first place below ``path`` where parsed YAML ``value`` cannot be read as ``schema``."""
+    if isinstance(value, _Tagged):
+        variants = typing.get_args(schema) if typing.get_origin(schema) is typing.Union else (schema,)
+        named = [v for v in variants if getattr(v, "__name__", None) == value.tag]
+        return _fit(value.value, named[0], path) if named else None
+    origin, args = typing.get_origin(schema), typing.get_args(schema)
+    if origin is typing.Union:
+        if value is None and type(None) in args:
+            return None
+        if np.ndarray in args and isinstance(value, list):  # a vector given as a list
+            return _fit(value, list[float], path)
+        return _fit(value, args[0], path)  # an untagged value is read as the first variant
+    if origin is list:
+        if not isinstance(value, list):
+            return f"{path}: expected a list, got {_short(value)}"
+        return next((problem for i, item in enumerate(value)
+                     if (problem := _fit(item, args[0], f"{path}[{i}]"))), None)
+    if origin is dict:
+        if not isinstance(value, dict):
+            return f"{path}: expected a mapping of names to values, got {_short(value)}"
+        return next((problem for key, item in value.items()
+                     if (problem := _fit(item, args[1], f"{path}.{key}"))), None)
+    fields = _fields(schema)
+    if fields is not None:
+        if not isinstance(value, dict):
+            return f"{path or 'the scenario'}: expected a mapping of {schema.__name__} fields, got {_short(value)}"
+        return next((problem for key, item in value.items() if key in fields
+                     if (problem := _fit(item, fields[key], f"{path}.{key}".lstrip(".")))), None)
+    if schema is float and not _reads_as(value, float):
+        return f"{path}: expected a number, got {_short(value)}"
+    if schema is int and not _reads_as(value, int):
+        return f"{path}: expected a whole number, got {_short(value)}"
+    if schema is bool and not isinstance(value, bool):
+        return f"{path}: expected true or false, got {_short(value)}"
+    if schema is str and isinstance(value, (list, dict)):
+        return f"{path}: expected a string, got {_short(value)}"
+    return None
+
+
+def _short(value) -> str:
+    return " ".join(repr(value).split())[:60]
+
+
+def _reads_as(value, kind: type) -> bool:
+    """``value`` (a YAML scalar) is one Drake reads as ``kind`` (int or float)."""
+    if isinstance(value, bool) or isinstance(value, (list, dict)) or value is None:
+        return False
+    if isinstance(value, (int, float)):
+        return kind is float or isinstance(value, int)
+    try:
+        kind(str(value))
+    except ValueError:
+        return False
+    return True
 
 
 def check_scenario(scenario: Scenario, source: str) -> None:
@@ -265,9 +369,10 @@ def check_scenario(scenario: Scenario, source: str) -> None:
     if not scenario.simulation_duration > 0:
         raise InputError(f"{source}: simulation_duration: must be > 0 seconds, "
                          f"got {scenario.simulation_duration}")
-    if not scenario.plant_config.time_step > 0:
+    if not 0 < scenario.plant_config.time_step <= MAX_TIME_STEP:
         raise InputError(f"{source}: plant_config.time_step: must be > 0 seconds (the station's "
-                         f"PD actuators need a discrete plant), got {scenario.plant_config.time_step}")
+                         f"PD actuators need a discrete plant) and at most {MAX_TIME_STEP} (coarser "
+                         f"steps lose the grasped object), got {scenario.plant_config.time_step}")
     if ROBOT_CAMERA not in scenario.cameras:
         raise InputError(f"{source}: cameras.{ROBOT_CAMERA}: missing; the robot sees the table "
                          f"through it (see scenarios/stack_blocks.yaml)")
@@ -299,8 +404,13 @@ def check_scenario(scenario: Scenario, source: str) -> None:
             parse(demo.command)
         except CommandError as error:
             raise InputError(f"{source}: demonstrations[{i}].command: {error}") from None
-        if demo.video and not resolve(demo.video).is_file():
-            raise InputError(f"{source}: demonstrations[{i}].video: no such file {demo.video!r}")
+        if demo.video:
+            if not resolve(demo.video).is_file():
+                raise InputError(f"{source}: demonstrations[{i}].video: no such file {demo.video!r}")
+            try:
+                check_video(resolve(demo.video))
+            except InputError as error:
+                raise InputError(f"{source}: demonstrations[{i}].video: {error}") from None
     if isinstance(scenario.grasp_detector, GNetGrasps) and scenario.grasp_detector.input not in ("rgbd", "rgb"):
         raise InputError(f"{source}: grasp_detector.input: {scenario.grasp_detector.input!r}; "
                          f"allowed: rgbd, rgb")

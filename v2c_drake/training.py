@@ -45,6 +45,7 @@ import random
 import re
 import types
 import typing
+import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
@@ -562,21 +563,24 @@ def save_checkpoint(path: str | os.PathLike, *, model: torch.nn.Module, optimize
                     "rng": rng_state(generator), "recipe": recipe, "recipe_sha256": recipe_sha256(recipe)}, tmp)
 
 
-def load_checkpoint(path: str | os.PathLike, settings: dict) -> dict | None:
+def load_checkpoint(path: str | os.PathLike, settings: dict | None) -> dict | None:
     """The checkpoint at ``path`` (None when there is none). InputError, saying to delete it,
     when it is unreadable or was written by a run whose ``settings`` differ (naming the first
-    setting that does)."""
+    setting that does; None: only read and check the file, as a run of several stages does for
+    the later stages' checkpoints before the first starts)."""
     path = pathlib.Path(path)
     if not path.is_file():
         return None
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = load_tensors(path)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
         raise InputError(f"{path}: unreadable training checkpoint ({_reason(e)}); delete it to start over") from None
     missing = [k for k in CHECKPOINT_KEYS if not isinstance(ckpt, dict) or k not in ckpt]
     if missing:
         raise InputError(f"{path}: not a training checkpoint of this version (no {', '.join(missing)}); "
                          "delete it to start over")
+    if settings is None:
+        return ckpt
     difference = _first_difference(ckpt["settings"], _plain(settings))
     if difference:
         raise InputError(f"{path}: a checkpoint of a run with other settings ({difference}); delete it to start over")
@@ -655,6 +659,15 @@ def save_weights(path: str | os.PathLike, model: torch.nn.Module, recipe: dict |
                     "recipe": recipe, "recipe_sha256": recipe_sha256(recipe)}, tmp)
 
 
+def load_tensors(path: str | os.PathLike):
+    """``torch.load(path, weights_only=True)`` onto the CPU: tensors and plain containers only,
+    never code. Torch's warning about a file's pickle protocol (such a file is refused, or read,
+    all the same) is not printed before the caller's own one line."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Detected pickle protocol")
+        return torch.load(path, map_location="cpu", weights_only=True)
+
+
 def load_weights(path: str | os.PathLike, build: Callable[[dict], torch.nn.Module], what: str,
                  hint: str) -> torch.nn.Module:
     """The network in the ``save_weights`` file at ``path``: ``build(config)``, its weights loaded
@@ -664,7 +677,7 @@ def load_weights(path: str | os.PathLike, build: Callable[[dict], torch.nn.Modul
     if not path.is_file():
         raise InputError(f"{path}: no {what} weights there; {hint}")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = load_tensors(path)
     except Exception as e:  # noqa: BLE001 - any unpickling failure means a bad file
         raise InputError(f"{path}: not a readable {what} weights file (not a torch file of "
                          f"tensors: {type(e).__name__}); {hint}") from None

@@ -33,6 +33,27 @@ def positive_int(text: str) -> int:
     return value
 
 
+MAX_IMAGES = 1_000_000  # GNet images are named with six digits
+MAX_CLIPS = 100_000  # demonstration clips with five
+MAX_TRIALS = 100_000  # grasp trials or imitation tasks of one run (at seconds each: weeks)
+
+
+def count(maximum: int, why: str) -> Callable[[str], int]:
+    """A count from 1 to ``maximum`` (``why``: the reason for the limit, for the message)."""
+    def check(text: str) -> int:
+        value = positive_int(text)
+        if value > maximum:
+            raise argparse.ArgumentTypeError(f"expected at most {maximum:,} ({why}), got {value:,}")
+        return value
+    check.__name__ = "count"
+    return check
+
+
+IMAGE_COUNT = count(MAX_IMAGES, "image files are named with six digits")
+CLIP_COUNT = count(MAX_CLIPS, "clip files are named with five digits")
+TRIAL_COUNT = count(MAX_TRIALS, "the most one run takes; split more over --seed")
+
+
 def nonnegative_int(text: str) -> int:
     """A count that may be zero: an integer >= 0."""
     value = _integer(text)
@@ -104,11 +125,11 @@ def output_file(*suffixes: str) -> Callable[[str], str]:
     there: a file is created at that place and removed again when the command line is read."""
     def check(text: str) -> str:
         path = pathlib.Path(text)
-        if path.suffix.lower() not in suffixes:
-            raise argparse.ArgumentTypeError(f"{_shown(text)}: expected a {' or '.join(suffixes)} file")
         try:
             if path.is_dir():
                 raise argparse.ArgumentTypeError(f"{_shown(text)}: is a folder; give a file name")
+            if path.suffix.lower() not in suffixes:
+                raise argparse.ArgumentTypeError(f"{_shown(text)}: expected a {' or '.join(suffixes)} file")
             folder = next(parent for parent in path.parents if parent.exists())
         except OSError as error:
             raise _unwritable(text, error) from None

@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from v2c_drake.apps.arguments import (add_device_argument, checked_output, output_file, output_folder, positive_int, seed,
-                                      shift_names)
+from v2c_drake.apps.arguments import (CLIP_COUNT, add_device_argument, checked_output, output_file,
+                                      output_folder, positive_int, seed, shift_names)
 from v2c_drake.cnet.maskers import MASKERS
 from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS, resolve
 
@@ -74,9 +74,11 @@ def _train_cnet(args: argparse.Namespace) -> None:
 
 def _eval_caption(args: argparse.Namespace) -> None:
     from v2c_drake.apps.caption_eval import evaluate_captions, format_table
+    from v2c_drake.data.verify import check_demo_split
     from v2c_drake.training import resolve_device
 
     device = resolve_device(args.device)
+    check_demo_split(args.data, args.split, progress=False)  # a missing or broken clip: before any work
     results = evaluate_captions(args.data, split=args.split, cnet_weights=args.cnet_weights,
                                 v2c_weights=args.v2c_weights, encoder_weights=args.encoder,
                                 masker=args.masker, device=device, backbone_weights=args.backbone_weights,
@@ -116,7 +118,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     """Adds `data demos`, `train encoder`, `train cnet`, `eval caption` and `caption`."""
     demos = data.add_parser("demos", help="render synthetic human demonstration clips")
     demos.add_argument("--out", type=output_folder, required=True, help="data set folder")
-    demos.add_argument("--clips", type=positive_int, required=True, help="number of clips N")
+    demos.add_argument("--clips", type=CLIP_COUNT, required=True, help="number of clips N")
     demos.add_argument("--seed", type=seed, default=0, help="data set seed (default 0)")
     demos.add_argument("--shard", help="i/n: render only clips with index %% n == i")
     demos.add_argument("--workers", type=positive_int,

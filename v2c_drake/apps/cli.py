@@ -47,6 +47,7 @@ def _simulate(args: argparse.Namespace) -> None:
 def _run(args: argparse.Namespace) -> None:
     from pydrake.geometry import Meshcat
 
+    from v2c_drake.apps.diagrams import check_perception
     from v2c_drake.apps.run import run_scenario, write_report
     from v2c_drake.scenario import load_scenario, with_device
 
@@ -58,6 +59,7 @@ def _run(args: argparse.Namespace) -> None:
 
         resolve_device(args.device)  # a GPU this machine lacks: one line before the run
         scenario = with_device(scenario, args.device)
+    check_perception(scenario, args.scenario)  # unreadable weights, a missing GPU: before the demonstration
     stem = pathlib.Path(args.scenario).stem
     html = args.html or checked_output(f"out/{stem}_run.html", ".html")
     sheet = args.sheet or checked_output(f"out/{stem}_sheet.png", ".png")

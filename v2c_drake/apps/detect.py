@@ -12,7 +12,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.gnet.draw import draw_grasps
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet
-from v2c_drake.io import atomic_path
+from v2c_drake.io import atomic_path, native_stderr_silenced
 from v2c_drake.scenario import load_scenario
 from v2c_drake.training import cpu_interface, resolve_device
 
@@ -32,14 +32,16 @@ def read_rgbd(path: str | pathlib.Path) -> tuple[np.ndarray, np.ndarray | None]:
     """An RGB PNG and, when present, its depth PNG (16-bit mm; NAME_depth.png beside NAME.png,
     or NNNNNN_depth.png beside a data set's NNNNNN_rgb.png) as metres; depth None if absent."""
     path = pathlib.Path(path)
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    with native_stderr_silenced():  # a broken PNG: libpng's own line, then ours
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         raise InputError(f"{path}: not a readable image (give a scenario .yaml or an RGB .png)")
     base = path.stem[: -len("_rgb")] if path.stem.endswith("_rgb") else path.stem
     depth_path = path.with_name(f"{base}_depth.png")
     depth = None
     if depth_path.is_file():
-        raw = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
+        with native_stderr_silenced():
+            raw = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
         if raw is None or raw.shape != bgr.shape[:2]:
             raise InputError(f"{depth_path}: not a 16-bit depth PNG of the image's size")
         depth = raw.astype(np.float32) / 1000.0

@@ -42,13 +42,13 @@ def _train(args: argparse.Namespace) -> None:
 
 def _eval(args: argparse.Namespace) -> None:
     from v2c_drake.apps.detector_eval import detector_for, evaluate, format_table
-    from v2c_drake.data.gnet_dataset import dataset_indices
+    from v2c_drake.data.verify import check_gnet_split
     from v2c_drake.io import write_text_atomic
     from v2c_drake.training import resolve_device
 
     device = resolve_device(args.device)
     detect = detector_for(args.detector, args.weights, args.input, device)  # missing weights: before reading the set
-    dataset_indices(args.data, args.split)  # a missing set or split: before any image is read
+    check_gnet_split(args.data, args.split, progress=False)  # a missing or broken set or split: before any work
     result = evaluate(args.detector, detect, args.data, args.split)
     print(format_table(result))
     write_text_atomic(args.json, json.dumps(result, indent=2) + "\n")

@@ -54,6 +54,8 @@ from v2c_drake.blocks import make_caption_block, make_detector_block, make_grasp
 from v2c_drake.cnet.inference import VideoCaptioner
 from v2c_drake.cnet.maskers import demo_to_robot_scale
 from v2c_drake.commands import Task
+from v2c_drake.errors import InputError
+from v2c_drake.gnet.model import GNet
 from v2c_drake.paths import resolve
 from v2c_drake.planning.grasp_pose import CameraModel
 from v2c_drake.planning.plan import PickUp, PlanConfig
@@ -64,6 +66,28 @@ from v2c_drake.training import resolve_device
 
 ROBOT_CAMERA = "robot_camera"
 STATION_DEPTH = 2  # imitation -> pick_place -> station: the depth at which the station is a box
+
+
+def check_perception(scenario: Scenario, source: str) -> None:
+    """Reads the weights of the scenario's learned perception (GNet, a competing detector, CNet
+    or V2C with its frame encoder and GNet-RGB masker) once and finds the devices they run on,
+    so that a file that cannot be read or a GPU this machine lacks is one line (naming the
+    scenario ``source``'s field) before the demonstration is rendered; the blocks of your own
+    are checked when the diagram is built."""
+    grasps, captions = scenario.grasp_detector, scenario.captioner
+    for field, config in (("grasp_detector", grasps), ("captioner", captions)):
+        if hasattr(config, "device"):
+            try:
+                resolve_device(config.device)
+            except InputError as error:
+                raise InputError(f"{source}: {field}.device: {error}") from None
+    if isinstance(grasps, GNetGrasps):
+        GNet.load(resolve(grasps.weights))
+    elif isinstance(grasps, DetectorGrasps):
+        make_detector_block(grasps.detector, grasps.weights)
+    if isinstance(captions, (CNetCaption, V2CCaption)):
+        VideoCaptioner.load(resolve(captions.weights), resolve(captions.encoder),
+                            masker_weights=resolve(captions.masker_weights))
 
 
 def add_grasp_detector(builder: DiagramBuilder, station: Diagram, scenario: Scenario,

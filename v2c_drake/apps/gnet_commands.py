@@ -6,8 +6,8 @@ import argparse
 import json
 import pathlib
 
-from v2c_drake.apps.arguments import (add_device_argument, checked_output, nonnegative_int, output_file, output_folder,
-                                      positive_int, seed, shift_names)
+from v2c_drake.apps.arguments import (IMAGE_COUNT, add_device_argument, checked_output, nonnegative_int,
+                                      output_file, output_folder, positive_int, seed, shift_names)
 from v2c_drake.paths import CONFIGS_DIR, gnet_weights, resolve
 
 
@@ -54,13 +54,13 @@ def _train(args: argparse.Namespace) -> None:
 
 def _eval(args: argparse.Namespace) -> None:
     from v2c_drake.apps.gnet_eval import evaluate, format_table
-    from v2c_drake.data.gnet_dataset import dataset_indices
+    from v2c_drake.data.verify import check_gnet_split
     from v2c_drake.gnet.model import GNet
     from v2c_drake.io import write_text_atomic
     from v2c_drake.training import resolve_device
 
     device = resolve_device(args.device)
-    dataset_indices(args.data, args.split)  # a missing set or split is reported before loading
+    check_gnet_split(args.data, args.split, progress=False)  # a missing or broken set or split: before any work
     weights = resolve(args.weights) if args.weights else gnet_weights(args.input)
     model = GNet.load(weights).to(device)
     result = evaluate(model, args.data, args.split)
@@ -84,7 +84,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     """Adds `data gnet`, `train gnet`, `eval gnet` and `detect` to the `v2c` parser."""
     p = data.add_parser("gnet", help="synthetic RGBD table scenes with labels for GNet")
     p.add_argument("--out", type=output_folder, required=True, help="directory to write (resumes if it exists)")
-    p.add_argument("--images", type=positive_int, required=True, help="number of images in the set")
+    p.add_argument("--images", type=IMAGE_COUNT, required=True, help="number of images in the set")
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--shard", help="i/n: render only images i, i+n, i+2n, ... (same files as one run)")
     p.add_argument("--workers", type=positive_int, help="processes rendering at once (default: one per core)")

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from v2c_drake.apps.arguments import (add_device_argument, block_name, output_file, output_folder, positive_int, seed,
-                                      shift_names)
+from v2c_drake.apps.arguments import (TRIAL_COUNT, add_device_argument, block_name, output_file,
+                                      output_folder, positive_int, seed, shift_names)
 from v2c_drake.detectors import DETECTORS
 from v2c_drake.parallel import check_workers, parse_shard
 
@@ -32,7 +32,7 @@ def add_commands(data, train, evaluate, commands) -> None:
     """Adds `v2c eval grasp`."""
     grasp = evaluate.add_parser("grasp", help="grasp trials: pick up each graspable category "
                                               "and hold it (the paper's protocol)")
-    grasp.add_argument("--trials", type=positive_int, default=120, help="number of trials, spread evenly "
+    grasp.add_argument("--trials", type=TRIAL_COUNT, default=120, help="number of trials, spread evenly "
                        "over the 12 graspable categories (default 120)")
     grasp.add_argument("--seed", type=seed, default=0, help="trial i uses seed SEED + i")
     grasp.add_argument("--perception", default="oracle", type=block_name("oracle", "gnet", *DETECTORS),

@@ -192,6 +192,12 @@ def _figure(value) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
+def _is_metric(value) -> bool:
+    """A report entry that is a figure (a number, or None where undefined), not a name or count
+    list: the caption report's "model" is a name."""
+    return value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
+
+
 def markdown(results: dict) -> str:
     """The results as Markdown tables: GNet held out, grasp trials, captions, imitation."""
     lines = ["# Reproduced results", ""]
@@ -228,7 +234,7 @@ def markdown(results: dict) -> str:
         lines += [f"## Captions ({c['clips']} {c['split']} clips)", "", "| metric | CNet | V2C |",
                   "|---|---|---|"]
         lines += [f"| {key} | {_figure(c['cnet'][key])} | {_figure(c['v2c'][key])} |"
-                  for key in c["cnet"]]
+                  for key, value in c["cnet"].items() if _is_metric(value)]
         lines.append("")
     if "tasks_cnet_gnet" in results:
         t = results["tasks_cnet_gnet"]

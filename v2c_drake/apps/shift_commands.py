@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from v2c_drake.apps.arguments import add_device_argument, output_file, output_folder, positive_int, seed, shift_names
+from v2c_drake.apps.arguments import (CLIP_COUNT, IMAGE_COUNT, TRIAL_COUNT, add_device_argument, output_file,
+                                      output_folder, positive_int, seed, shift_names)
 from v2c_drake.parallel import check_workers, parse_shard
 
 # Measured at the default sizes on the reference machine's 2 cores (docs/design.md, "Distribution
@@ -40,13 +41,13 @@ def add_commands(data, train, evaluate, commands) -> None:
                                         f"accuracy, grasp trials, CNet/V2C caption exact and BLEU_4, "
                                         f"imitation trials; resumable. {TIME_HELP}.")
     p.add_argument("--json", type=output_file(".json"), required=True, help="the report to write")
-    p.add_argument("--grasp-trials", type=positive_int, default=default.grasp_trials,
+    p.add_argument("--grasp-trials", type=TRIAL_COUNT, default=default.grasp_trials,
                    help=f"grasp trials per condition (default {default.grasp_trials})")
-    p.add_argument("--tasks", type=positive_int, default=default.tasks,
+    p.add_argument("--tasks", type=TRIAL_COUNT, default=default.tasks,
                    help=f"imitation tasks per condition (default {default.tasks})")
-    p.add_argument("--clips", type=positive_int, default=default.clips,
+    p.add_argument("--clips", type=CLIP_COUNT, default=default.clips,
                    help=f"demonstration clips per condition (default {default.clips})")
-    p.add_argument("--images", type=positive_int, default=default.images,
+    p.add_argument("--images", type=IMAGE_COUNT, default=default.images,
                    help=f"GNet images per condition (default {default.images})")
     p.add_argument("--seed", type=seed, default=default.seed,
                    help="trials use SEED + i; the data sets seed 1000 + SEED (default 0)")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from v2c_drake.apps.arguments import add_device_argument, block_name, output_file, positive_int, seed, shift_names
+from v2c_drake.apps.arguments import (TRIAL_COUNT, add_device_argument, block_name, output_file,
+                                      positive_int, seed, shift_names)
 from v2c_drake.detectors import DETECTORS
 from v2c_drake.parallel import check_workers, parse_shard
 
@@ -43,7 +44,7 @@ def _merge(args: argparse.Namespace) -> None:
 def add_commands(data, train, evaluate, commands) -> None:
     """Adds `v2c eval tasks` and `v2c eval merge` (the shards of eval tasks or eval grasp)."""
     tasks = evaluate.add_parser("tasks", help="imitation trials: demonstrate, caption, execute")
-    tasks.add_argument("--tasks", type=positive_int, default=20, help="number of tasks (default 20)")
+    tasks.add_argument("--tasks", type=TRIAL_COUNT, default=20, help="number of tasks (default 20)")
     tasks.add_argument("--seed", type=seed, default=0, help="task i uses seed SEED + i")
     tasks.add_argument("--captioner", default="cnet", type=block_name("cnet", "v2c", "oracle"),
                        help="the captions: cnet (default), v2c, oracle, or module:name, a factory of your "

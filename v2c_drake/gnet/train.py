@@ -358,8 +358,11 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, recipe: GNetRecipe 
     out = pathlib.Path(out)
     init = None if recipe.init is None else resolve(recipe.init)
     recorded = recipe_dict(recipe)
-    for k, stage in enumerate(recipe.stages):
-        weights = out if k == len(recipe.stages) - 1 else stage_weights(out, stage.name)
+    stage_outputs = [out if k == len(recipe.stages) - 1 else stage_weights(out, stage.name)
+                     for k, stage in enumerate(recipe.stages)]
+    for weights in stage_outputs:  # a checkpoint that cannot be resumed: one line before any work
+        load_checkpoint(checkpoint_path(weights), settings=None)
+    for k, (stage, weights) in enumerate(zip(recipe.stages, stage_outputs)):
         if len(recipe.stages) > 1:
             log(f"stage {k + 1}/{len(recipe.stages)} ({stage.name}): {weights}")
         for run in stage.runs:

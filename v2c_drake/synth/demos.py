@@ -535,6 +535,7 @@ def generate_demos(out: str | pathlib.Path, num_clips: int, seed: int,
     check_same_shifts(out, shifts)
     check_same_ranges(out, ranges)
     start = time.perf_counter()
+    workers = min(workers, len(range(shard[0], num_clips, shard[1])))  # no more than the clips
     if workers > 1:
         parts = run_workers(generate_demos, [{"shard": s} for s in worker_shards(shard, workers)],
                             out=out, num_clips=num_clips, seed=seed, progress=progress, annotate=False,
