@@ -11,9 +11,9 @@ from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import Detection, GNet
+from v2c_drake.kit.devices import cpu_interface, resolve_device
 from v2c_drake.paths import resolve
 from v2c_drake.scenario import GNetGrasps
-from v2c_drake.training import cpu_interface, resolve_device
 
 
 class GNetSystem(LeafSystem):
@@ -28,7 +28,7 @@ class GNetSystem(LeafSystem):
     ``weights``: a GNet checkpoint path (relative paths are tried from the working directory,
     then from the repository root) or a scenario ``!GNetGrasps`` config (its ``weights``,
     ``input`` and ``device``); ``input`` ("rgbd" or "rgb") must be what the network was trained
-    on; the networks run on ``device`` (``training.resolve_device``'s names). A missing or
+    on; the networks run on ``device`` (``kit.devices.resolve_device``'s names). A missing or
     unreadable file, or a mismatched input, is an InputError naming the file and how to train one.
     """
 

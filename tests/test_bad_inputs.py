@@ -19,8 +19,8 @@ import torch
 
 from v2c_drake.apps import cli
 from v2c_drake.data.iit_v2c import Clip, write_annotations
+from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.paths import DEFAULT_SCENARIO, SHIPPED_WEIGHTS
-from v2c_drake.training import checkpoint_path
 from v2c_drake.video import write_video
 
 GOOD = str(DEFAULT_SCENARIO)
@@ -180,6 +180,8 @@ CASES = {
     "train gnet: zero epochs": ("train gnet --data {d}/keyless_set --epochs 0", "--epochs: expected an integer >= 1"),
     "train gnet: negative classifier epochs": ("train gnet --data {d}/keyless_set --classifier-epochs -1", "--classifier-epochs: expected an integer >= 0"),
     "train gnet: bad input": ("train gnet --data {d}/keyless_set --input depth", "--input: invalid choice"),
+    "train gnet: bad arch": ("train gnet --data {d}/keyless_set --arch vgg", "--arch: invalid choice: 'vgg'"),
+    "train gnet: bad optimizer": ("train gnet --data {d}/keyless_set --optimizer rmsprop", "--optimizer: invalid choice: 'rmsprop'"),
     "train gnet: out suffix": ("train gnet --data {d}/keyless_set --out {d}/g.onnx", "expected a .pt file"),
     "train gnet: bad init": ("train gnet --data {d}/keyless_set --out {d}/g.pt --init {d}/garbage.pt", "000000.json"),
     "train encoder: no data": ("train encoder --data {d}/none --out {d}/e.pt", "none: no such data set folder"),

@@ -13,8 +13,8 @@ from v2c_drake.cnet.backbones import (
 from v2c_drake.cnet.encoder import EncoderConfig, FeatureExtractor, FrameEncoder
 from v2c_drake.cnet.model import CNet
 from v2c_drake.errors import InputError
+from v2c_drake.kit.weights import save_weights
 from v2c_drake.paths import SHIPPED_WEIGHTS
-from v2c_drake.training import save_weights
 
 torch.set_num_threads(1)
 

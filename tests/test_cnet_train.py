@@ -13,9 +13,11 @@ from v2c_drake.apps.cli import main
 from v2c_drake.cnet import features, train
 from v2c_drake.cnet.encoder import FrameEncoder
 from v2c_drake.cnet.model import CNet, with_model
+from v2c_drake.kit.checkpoints import checkpoint_path
+from v2c_drake.kit.optim import OptimizerConfig
+from v2c_drake.kit.recipes import recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR
 from v2c_drake.synth.demos import generate_demos
-from v2c_drake.training import OptimizerConfig, checkpoint_path, recipe_sha256
 
 SEED = 10  # clips 0 and 2 train, clip 1 tests
 

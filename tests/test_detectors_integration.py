@@ -27,9 +27,10 @@ from v2c_drake.detectors.multimodal import Crop, MultiModalConfig, MultiModalGra
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet
+from v2c_drake.kit.checkpoints import checkpoint_path
+from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR, gnet_weights
 from v2c_drake.scenario import DetectorGrasps
-from v2c_drake.training import checkpoint_path, load_recipe, recipe_dict, recipe_sha256
 
 torch.set_num_threads(2)
 

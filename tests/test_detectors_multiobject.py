@@ -11,13 +11,13 @@ import pytest
 import torch
 
 from v2c_drake.data.gnet_dataset import Example
-from v2c_drake.detectors.loss_terms import combine, parts
 from v2c_drake.detectors import anchors as A
+from v2c_drake.detectors.loss_terms import combine, parts
 from v2c_drake.detectors.multiobject import (MULTIOBJECT_PAPER, MultiObjectConfig, MultiObjectGrasp, anchors_for,
                                              decode, proposals, rgd_input, roi_align, roi_targets, targets,
                                              training_pair)
 from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners
-from v2c_drake.training import OptimizerConfig, make_optimizer
+from v2c_drake.kit.optim import OptimizerConfig, make_optimizer
 
 torch.set_num_threads(1)
 

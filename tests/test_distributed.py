@@ -22,9 +22,10 @@ from v2c_drake.gnet import train as gnet_train
 from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.model import GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig
+from v2c_drake.kit.optim import OptimizerConfig, ScheduleConfig
+from v2c_drake.kit.recipes import recipe_dict
 from v2c_drake.synth.demos import generate_demos
 from v2c_drake.synth.gnet_scenes import generate_dataset
-from v2c_drake.training import OptimizerConfig, ScheduleConfig, recipe_dict
 
 torch.set_num_threads(1)
 
@@ -71,7 +72,7 @@ def demos(tmp_path_factory):
 
 LEAVE_AFTER_A_STEP = """
 import os, torch
-from v2c_drake.training import start_process
+from v2c_drake.kit.distributed import start_process
 
 def gloo_threads():
     return sum(open(f"/proc/self/task/{t}/comm").read().startswith("pt_gloo") for t in os.listdir("/proc/self/task"))

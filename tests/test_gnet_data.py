@@ -15,7 +15,7 @@ from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig
-from v2c_drake.gnet.train import GNetDataset, collate
+from v2c_drake.gnet.train import GNetDataset, JointLoss, collate
 from v2c_drake.labels import CATEGORY_NAMES
 from v2c_drake.parallel import contiguous_parts
 from v2c_drake.synth.gnet_scenes import generate_dataset
@@ -115,8 +115,9 @@ def test_reader_batches_go_into_the_loss(dataset):
     assert batch["images"].shape == (N, 4, 48, 64)
     assert batch["seg_target"].shape == (N, 48, 64) and batch["seg_target"].max() <= 17
     assert batch["crops"].shape[1:] == (3, 32, 32) and len(batch["crops"]) == len(batch["crop_labels"])
-    total, parts = GNet(TINY).loss(batch)
-    assert torch.isfinite(total) and parts["cls"] > 0
+    seg, cls = JointLoss(GNet(TINY))(batch["images"], batch["seg_target"], batch["crops"], batch["crop_labels"],
+                                     pixels=batch["seg_target"].numel(), crop_count=len(batch["crops"]))
+    assert torch.isfinite(seg) and cls > 0
     assert sorted(dataset_indices(dataset, "train") + dataset_indices(dataset, "test")) == list(range(N))
 
 

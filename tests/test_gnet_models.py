@@ -13,6 +13,7 @@ from v2c_drake.gnet.grasp import Grasp, merge_touching_pieces
 from v2c_drake.gnet.height_map import fill_holes, table_height_map
 from v2c_drake.gnet.model import Detection, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNet, SegNetConfig
+from v2c_drake.gnet.train import JointLoss
 from v2c_drake.gnet.upsample import full_size_segmentation
 from v2c_drake.labels import CATEGORIES, CATEGORY_NAMES
 
@@ -43,6 +44,15 @@ def scene(seed, h=48, w=64):
     return rgb, depth, labels
 
 
+def joint_loss(model, batch):
+    """The training loss of one process on ``batch`` (``gnet.train.JointLoss``): L, and its
+    parts as floats."""
+    seg, cls = JointLoss(model)(batch["images"], batch["seg_target"], batch["crops"], batch["crop_labels"],
+                                pixels=batch["seg_target"].numel(), crop_count=len(batch["crops"]))
+    total = seg + cls
+    return total, {"total": total.item(), "seg": seg.item(), "cls": cls.item()}
+
+
 def batch_of(scenes, config):
     images, targets, crops, crop_labels = [], [], [], []
     for rgb, depth, labels in scenes:
@@ -68,7 +78,7 @@ def trained():
     opt = torch.optim.Adam(model.parameters(), lr=1e-2)
     losses = []
     for _ in range(40):
-        total, parts = model.loss(batch)
+        total, parts = joint_loss(model, batch)
         opt.zero_grad()
         total.backward()
         opt.step()
@@ -268,7 +278,7 @@ def test_loss_without_crops():
     rgb, depth, labels = scene(0)
     batch = batch_of([(rgb, depth, labels)], TINY)
     batch["crops"], batch["crop_labels"] = batch["crops"][:0], batch["crop_labels"][:0]
-    total, parts = model.loss(batch)
+    total, parts = joint_loss(model, batch)
     assert parts["cls"] == 0 and total.item() == pytest.approx(parts["seg"])
 
 

@@ -20,10 +20,12 @@ from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
 from v2c_drake.gnet.train import GNetRecipe, GNetTrainConfig, Run, Stage, kept_crops, override, stage_weights, train
-from v2c_drake.synth.gnet_scenes import generate_dataset
+from v2c_drake.kit.checkpoints import checkpoint_path
+from v2c_drake.kit.distributed import Process
+from v2c_drake.kit.optim import ScheduleConfig, make_optimizer
+from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR
-from v2c_drake.training import (Process, ScheduleConfig, checkpoint_path, load_recipe, make_optimizer, recipe_dict,
-                                recipe_sha256)
+from v2c_drake.synth.gnet_scenes import generate_dataset
 
 torch.set_num_threads(1)
 
@@ -388,3 +390,11 @@ def test_a_bad_recipe_is_one_line_and_exit_2(data, tmp_path, capsys, change, mes
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and message in err
     assert not (tmp_path / "o.pt").exists()
+
+
+def test_the_command_line_offers_the_trainer_s_choices():
+    from v2c_drake.apps.gnet_commands import GNET_ARCHS, GNET_INPUTS, GNET_OPTIMIZERS
+    from v2c_drake.gnet.train import ARCHS, INPUT_CHANNELS, OPTIMIZER_DEFAULTS
+
+    assert (GNET_INPUTS, GNET_ARCHS, GNET_OPTIMIZERS) == (tuple(INPUT_CHANNELS), tuple(ARCHS),
+                                                          tuple(OPTIMIZER_DEFAULTS))

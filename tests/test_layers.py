@@ -28,7 +28,7 @@ def test_import_contracts_are_kept():
 
 def test_every_module_is_in_a_layer():
     contracts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
-    (layers,) = [c["layers"] for c in contracts if c["type"] == "layers"]
+    (layers,) = [c["layers"] for c in contracts if c["type"] == "layers" and "containers" not in c]
     listed = {name.strip() for layer in layers for name in layer.replace("|", ":").split(":")}
     modules = {f"v2c_drake.{p.stem}" for p in ALGORITHMS.glob("*.py") if p.name != "__init__.py"}
     packages = {f"v2c_drake.{p.parent.name}" for p in ALGORITHMS.glob("*/__init__.py")}
@@ -55,3 +55,10 @@ def test_algorithms_know_nothing_of_ports():
             if module.startswith(("pydrake.systems.framework", "systems")):
                 offenders.append(f"{path.relative_to(REPO)}: {module}")
     assert not offenders, offenders
+
+
+def test_every_module_of_the_kit_is_in_its_order():
+    contracts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    (layers,) = [c["layers"] for c in contracts if c.get("containers") == ["v2c_drake.kit"]]
+    listed = {name.strip() for layer in layers for name in layer.replace("|", ":").split(":")}
+    assert {p.stem for p in (ALGORITHMS / "kit").glob("*.py") if p.name != "__init__.py"} == listed

@@ -17,9 +17,9 @@ from v2c_drake.apps.diagrams import add_grasp_detector
 from v2c_drake.detectors import DETECTORS, default_weights
 from v2c_drake.detectors.train import RECIPES
 from v2c_drake.gnet.grasp import angle_difference
+from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR
 from v2c_drake.scenario import DetectorGrasps, OracleGrasps
-from v2c_drake.training import load_recipe, recipe_dict, recipe_sha256
 
 torch.set_num_threads(2)
 

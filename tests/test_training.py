@@ -1,4 +1,4 @@
-"""The training toolkit (v2c_drake.training): recipe files, the learning-rate schedule, random
+"""The torch kit (v2c_drake.kit): recipe files, the learning-rate schedule, random
 states, checkpoints and weights files; and the shipped recipes in configs/."""
 
 import dataclasses
@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 import torch
 
-from v2c_drake import training
 from v2c_drake.cnet.backbones import weights_digest
 from v2c_drake.cnet.model import CaptionConfig, CNet, model_config
 from v2c_drake.cnet.train import DEMOS, CaptionRecipe, EncoderRecipe
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import GNet
 from v2c_drake.gnet.train import GNetRecipe, Run, Stage, override
+from v2c_drake.kit import checkpoints, devices, distributed, optim, weights
+from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig
+from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256, with_flags
 from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS, resolve
-from v2c_drake.training import (OptimizerConfig, Schedule, ScheduleConfig, load_recipe, recipe_dict,
-                                recipe_sha256)
 
 # ---------------------------------------------------------------------------------------------
 # recipes
@@ -113,7 +113,7 @@ def test_recipe_dict_and_sha256():
 
 
 def test_with_flags_replaces_only_the_flags_given():
-    recipe = training.with_flags(CaptionRecipe(), epochs=3, seed=None, masker="ground_truth")
+    recipe = with_flags(CaptionRecipe(), epochs=3, seed=None, masker="ground_truth")
     assert (recipe.epochs, recipe.seed, recipe.masker) == (3, 0, "ground_truth")
 
 
@@ -133,10 +133,7 @@ def test_gnet_override():
     assert (paper.widths, paper.convs_per_stage) == ((64, 128, 256, 512, 512), (2, 2, 3, 3, 3))
     assert (paper.in_channels, paper.num_classes) == (4, 18)
     assert override(GNetRecipe(), arch="slim") == GNetRecipe()  # the shipped widths
-    for flags, message in [({"input": "depth"}, "--input"), ({"arch": "vgg"}, "--arch"), ({"epochs": 0}, "--epochs"),
-                           ({"optimizer": "rmsprop"}, "--optimizer"), ({"classifier_epochs": -1}, "--classifier")]:
-        with pytest.raises(InputError, match=message):
-            override(GNetRecipe(), **flags)
+    # the flags' values are the command line's to check (tests/test_bad_inputs.py)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -144,23 +141,23 @@ def test_gnet_override():
 
 
 def test_resolve_device():
-    assert training.resolve_device("cpu") == torch.device("cpu")
-    assert training.resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    assert devices.resolve_device("cpu") == torch.device("cpu")
+    assert devices.resolve_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
     with pytest.raises(InputError, match="allowed auto, cpu, cuda, cuda:N"):
-        training.resolve_device("gpu")
+        devices.resolve_device("gpu")
     with pytest.raises(InputError, match="CUDA GPU" if torch.cuda.is_available() else "no CUDA device here"):
-        training.resolve_device(f"cuda:{torch.cuda.device_count()}")
+        devices.resolve_device(f"cuda:{torch.cuda.device_count()}")
 
 
 def test_a_single_process_takes_whole_batches_without_mixed_precision_on_the_cpu(monkeypatch):
     monkeypatch.delenv("WORLD_SIZE", raising=False)
-    proc = training.start_process("cpu")
+    proc = distributed.start_process("cpu")
     assert (proc.rank, proc.world_size, proc.main, proc.amp) == (0, 1, True, False)
     assert torch.equal(proc.share(torch.arange(5)), torch.arange(5))
     assert not proc.grad_scaler().is_enabled() and not torch.distributed.is_initialized()
     module = torch.nn.Linear(2, 2)
     assert proc.prepare(module) is module and proc.parallel(module) is module
-    assert torch.equal(training.Process(rank=1, world_size=2).share(torch.arange(5)), torch.tensor([1, 3]))
+    assert torch.equal(distributed.Process(rank=1, world_size=2).share(torch.arange(5)), torch.tensor([1, 3]))
 
 
 def test_all_reduced_batch_norm_is_batch_norm_outside_training():
@@ -170,23 +167,23 @@ def test_all_reduced_batch_norm_is_batch_norm_outside_training():
     before = {k: v.clone() for k, v in net.state_dict().items()}
     x = torch.rand(1, 3, 180, 240)
     expected = net.segnet(x)
-    synced = training.AllReducedBatchNorm.convert(net)
-    assert isinstance(synced.segnet.encoder[0][0][1], training.AllReducedBatchNorm) and not synced.training
+    synced = distributed.AllReducedBatchNorm.convert(net)
+    assert isinstance(synced.segnet.encoder[0][0][1], distributed.AllReducedBatchNorm) and not synced.training
     after = synced.state_dict()
     assert after.keys() == before.keys() and all(torch.equal(before[k], after[k]) for k in before)
     assert torch.equal(synced.segnet(x), expected)
 
 
 def test_random_states_round_trip_through_a_checkpoint_file(tmp_path):
-    generator = training.seed_everything(7)
+    generator = devices.seed_everything(7)
     torch.rand(3), np.random.rand(), random.random(), torch.rand(2, generator=generator)
-    state = training.rng_state(generator)
+    state = checkpoints.rng_state(generator)
     torch.save(state, tmp_path / "rng.pt")
     draws = lambda: (torch.rand(4), np.random.rand(4), [random.random() for _ in range(4)],
                      torch.randperm(10, generator=generator))
     first = draws()
-    training.seed_everything(99)  # anything in between
-    training.set_rng_state(torch.load(tmp_path / "rng.pt", weights_only=True), generator)
+    devices.seed_everything(99)  # anything in between
+    checkpoints.set_rng_state(torch.load(tmp_path / "rng.pt", weights_only=True), generator)
     again = draws()
     assert torch.equal(first[0], again[0]) and np.array_equal(first[1], again[1])
     assert first[2] == again[2] and torch.equal(first[3], again[3])
@@ -214,9 +211,9 @@ def test_cosine_per_epoch_changes_once_an_epoch():
 @pytest.mark.parametrize("optimizer_name", ["adam", "sgd"])
 def test_one_cycle_is_torchs_one_cycle_lr_step_for_step(optimizer_name):
     params = [torch.nn.Parameter(torch.zeros(2))]
-    theirs = training.make_optimizer(params, OptimizerConfig(optimizer_name, lr=3e-3))
+    theirs = optim.make_optimizer(params, OptimizerConfig(optimizer_name, lr=3e-3))
     reference = torch.optim.lr_scheduler.OneCycleLR(theirs, 3e-3, total_steps=7 * 9)
-    ours = training.make_optimizer([torch.nn.Parameter(torch.zeros(2))], OptimizerConfig(optimizer_name, lr=3e-3))
+    ours = optim.make_optimizer([torch.nn.Parameter(torch.zeros(2))], OptimizerConfig(optimizer_name, lr=3e-3))
     schedule = Schedule(ScheduleConfig("one_cycle"), lr=3e-3, steps_per_epoch=9, epochs=7)
     key = "betas" if optimizer_name == "adam" else "momentum"
     for epoch in range(7):
@@ -233,35 +230,35 @@ def test_one_cycle_is_torchs_one_cycle_lr_step_for_step(optimizer_name):
 
 
 def _tiny_run():
-    generator = training.seed_everything(0)
+    generator = devices.seed_everything(0)
     model = torch.nn.Linear(3, 2)
-    return model, training.make_optimizer(model.parameters(), OptimizerConfig()), generator
+    return model, optim.make_optimizer(model.parameters(), OptimizerConfig()), generator
 
 
 def test_checkpoint_round_trip_and_settings_check(tmp_path):
     model, optimizer, generator = _tiny_run()
-    path = training.checkpoint_path(tmp_path / "w.pt")
-    assert path.name == "w.pt.ckpt" and training.load_checkpoint(path, {}) is None
+    path = checkpoints.checkpoint_path(tmp_path / "w.pt")
+    assert path.name == "w.pt.ckpt" and checkpoints.load_checkpoint(path, {}) is None
     settings = {"train": {"lr": 1e-3, "widths": (8, 16)}, "images": 4}
     recipe = {"epochs": 2}
-    training.save_checkpoint(path, model=model, optimizer=optimizer, stage="joint", epoch=1, history=[{"epoch": 1}],
+    checkpoints.save_checkpoint(path, model=model, optimizer=optimizer, stage="joint", epoch=1, history=[{"epoch": 1}],
                              settings=settings, recipe=recipe, generator=generator)
     assert [p.name for p in tmp_path.iterdir()] == ["w.pt.ckpt"]  # atomic: no temp file left
-    ckpt = training.load_checkpoint(path, settings)
-    assert set(ckpt) == set(training.CHECKPOINT_KEYS) and ckpt["recipe_sha256"] == recipe_sha256(recipe)
+    ckpt = checkpoints.load_checkpoint(path, settings)
+    assert set(ckpt) == set(checkpoints.CHECKPOINT_KEYS) and ckpt["recipe_sha256"] == recipe_sha256(recipe)
     assert ckpt["scaler"] == {}  # no loss scaler on the CPU
     other, other_optimizer, other_generator = _tiny_run()
-    training.restore(ckpt, other, other_optimizer, other_generator)
+    checkpoints.restore(ckpt, other, other_optimizer, other_generator)
     assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(), other.state_dict().values()))
     with pytest.raises(InputError, match=r"w.pt.ckpt: a checkpoint of a run with other settings "
                                          r"\(train.lr: 0.001 in the checkpoint, 0.002 now\); delete it"):
-        training.load_checkpoint(path, {**settings, "train": {"lr": 2e-3, "widths": (8, 16)}})
+        checkpoints.load_checkpoint(path, {**settings, "train": {"lr": 2e-3, "widths": (8, 16)}})
     path.write_bytes(b"garbage")
     with pytest.raises(InputError, match="w.pt.ckpt: unreadable training checkpoint .*delete it"):
-        training.load_checkpoint(path, settings)
+        checkpoints.load_checkpoint(path, settings)
     torch.save({"model": {}, "optimiser": {}}, path)  # an older trainer's keys
     with pytest.raises(InputError, match="not a training checkpoint of this version .*delete it"):
-        training.load_checkpoint(path, settings)
+        checkpoints.load_checkpoint(path, settings)
 
 
 def test_weights_file_round_trip_and_errors(tmp_path):
@@ -275,7 +272,7 @@ def test_weights_file_round_trip_and_errors(tmp_path):
     assert loaded.config == net.config and not loaded.training
     build = lambda config: CNet(CaptionConfig(**config))
     torch.save({"config": dataclasses.asdict(net.config), "state_dict": net.state_dict()}, tmp_path / "old.pt")
-    assert training.load_weights(tmp_path / "old.pt", build, "caption-model", "HINT").config == net.config
+    assert weights.load_weights(tmp_path / "old.pt", build, "caption-model", "HINT").config == net.config
     torch.save({"config": {**dataclasses.asdict(net.config), "hidden": 32}, "state_dict": net.state_dict()},
                tmp_path / "misfit.pt")
     torch.save({"config": {"colour": 1}, "state_dict": {}}, tmp_path / "alien.pt")
@@ -287,5 +284,5 @@ def test_weights_file_round_trip_and_errors(tmp_path):
                           ("alien.pt", "its config is not a caption-model's"),
                           ("misfit.pt", "its weights do not fit its config")]:
         with pytest.raises(InputError, match=f"{name}: {message}.*; HINT$") as e:
-            training.load_weights(tmp_path / name, build, "caption-model", "HINT")
+            weights.load_weights(tmp_path / name, build, "caption-model", "HINT")
         assert "\n" not in str(e.value)

@@ -156,7 +156,7 @@ class DetectorBlock:
 def _detector(name: str) -> Callable[..., DetectorBlock]:
     def make(weights: str = "", device: str = "cpu") -> DetectorBlock:
         from v2c_drake.detectors import load_detector  # torch, loaded when a detector is made
-        from v2c_drake.training import resolve_device
+        from v2c_drake.kit.devices import resolve_device
 
         return DetectorBlock(name, load_detector(name, weights).to(resolve_device(device)))
 

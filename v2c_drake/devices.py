@@ -1,6 +1,6 @@
 """The names of the devices a network can run on: "auto" (the first CUDA GPU if there is one,
 else the CPU), "cpu", "cuda" and "cuda:N". Checking a name needs no torch
-(``training.resolve_device`` turns one into a torch.device, and finds whether the GPU is there).
+(``kit.devices.resolve_device`` turns one into a torch.device, and finds whether the GPU is there).
 """
 
 from __future__ import annotations

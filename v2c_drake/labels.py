@@ -86,6 +86,17 @@ GRASPABLE: tuple[str, ...] = tuple(c.name for c in CATEGORIES if c.graspable)  #
 _BY_NAME = {c.name: c for c in CATEGORIES}
 
 
+MIN_COLOUR_DISTANCE = 0.25  # max-channel distance of object and target colours (linear RGB)
+
+
+def colours_distinct(a: str, b: str) -> bool:
+    """Whether categories ``a`` and ``b`` differ in colour by at least ``MIN_COLOUR_DISTANCE``
+    in some channel: a demonstration moves an object onto a target of another colour, so that
+    the video difference map tells them apart (the clips' and the imitation tasks' rule)."""
+    difference = max(abs(x - y) for x, y in zip(category(a).colour, category(b).colour))
+    return difference >= MIN_COLOUR_DISTANCE
+
+
 def category(name: str) -> Category:
     """The category called ``name``; KeyError names the allowed ones."""
     try:

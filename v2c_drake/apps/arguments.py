@@ -83,7 +83,7 @@ def positive_seconds(text: str) -> float:
 
 def device(text: str) -> str:
     """A torch device name: auto, cpu, cuda or cuda:N (whether this machine has it is checked
-    when the command starts, ``training.resolve_device``)."""
+    when the command starts, ``kit.devices.resolve_device``)."""
     if is_device_name(text):
         return text
     raise argparse.ArgumentTypeError(f"expected one of {DEVICE_NAMES}, got {text!r}")

@@ -32,7 +32,8 @@ def _demos(args: argparse.Namespace) -> None:
 def _train_encoder(args: argparse.Namespace) -> None:
     from v2c_drake.cnet.train import EncoderRecipe, train_encoder
     from v2c_drake.shifts import refuse_shifted
-    from v2c_drake.training import is_main_process, load_recipe, with_flags
+    from v2c_drake.kit.distributed import is_main_process
+    from v2c_drake.kit.recipes import load_recipe, with_flags
 
     for folder in args.data:
         refuse_shifted(folder)
@@ -51,7 +52,8 @@ def _train_cnet(args: argparse.Namespace) -> None:
     from v2c_drake.cnet.model import with_backbone, with_model
     from v2c_drake.cnet.train import CaptionRecipe, train_caption_model
     from v2c_drake.shifts import refuse_shifted
-    from v2c_drake.training import is_main_process, load_recipe, with_flags
+    from v2c_drake.kit.distributed import is_main_process
+    from v2c_drake.kit.recipes import load_recipe, with_flags
 
     for folder in args.data:
         refuse_shifted(folder)
@@ -75,7 +77,7 @@ def _train_cnet(args: argparse.Namespace) -> None:
 def _eval_caption(args: argparse.Namespace) -> None:
     from v2c_drake.apps.caption_eval import evaluate_captions, format_table
     from v2c_drake.data.verify import check_demo_split
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     device = resolve_device(args.device)
     check_demo_split(args.data, args.split, progress=False)  # a missing or broken clip: before any work
@@ -93,7 +95,7 @@ def _eval_caption(args: argparse.Namespace) -> None:
 
 def _caption(args: argparse.Namespace) -> None:
     from v2c_drake.cnet.inference import caption_video
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     device = resolve_device(args.device)
     print(caption_video(args.video, weights=args.weights, encoder_weights=args.encoder,

@@ -55,7 +55,7 @@ def _run(args: argparse.Namespace) -> None:
     if not scenario.demonstrations:
         raise InputError(f"{args.scenario}: demonstrations: the scenario has none to imitate")
     if args.device is not None:
-        from v2c_drake.training import resolve_device
+        from v2c_drake.kit.devices import resolve_device
 
         resolve_device(args.device)  # a GPU this machine lacks: one line before the run
         scenario = with_device(scenario, args.device)
@@ -118,7 +118,7 @@ def _bench(args: argparse.Namespace) -> None:
 
 def _reproduce(args: argparse.Namespace) -> None:
     from v2c_drake.apps.reproduce import run
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     resolve_device(args.device)  # a device this machine lacks: refused before the first step
     record = run(args.out, args.quick, main, stop_after=args.stop_after, device=args.device)

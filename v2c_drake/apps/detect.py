@@ -13,8 +13,8 @@ from v2c_drake.gnet.draw import draw_grasps
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet
 from v2c_drake.io import atomic_path, native_stderr_silenced
+from v2c_drake.kit.devices import cpu_interface, resolve_device
 from v2c_drake.scenario import load_scenario
-from v2c_drake.training import cpu_interface, resolve_device
 
 
 def robot_camera_images(scenario_path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -50,7 +50,7 @@ def read_rgbd(path: str | pathlib.Path) -> tuple[np.ndarray, np.ndarray | None]:
 
 def detect_and_draw(source: str, out: str | pathlib.Path, weights: str | pathlib.Path,
                     device: str = "cpu") -> list[Grasp]:
-    """Runs GNet (on ``device``, ``training.resolve_device``'s names) on a scenario's robot
+    """Runs GNet (on ``device``, ``kit.devices.resolve_device``'s names) on a scenario's robot
     camera view (``source`` a .yaml) or on an image (a .png, with its depth if present) and
     writes the drawing to ``out`` (PNG). Returns the grasps."""
     out = pathlib.Path(out)

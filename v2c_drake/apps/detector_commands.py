@@ -22,7 +22,8 @@ def _train(args: argparse.Namespace) -> None:
 
     from v2c_drake.detectors.train import RECIPES, override, train
     from v2c_drake.shifts import refuse_shifted
-    from v2c_drake.training import is_main_process, load_recipe
+    from v2c_drake.kit.distributed import is_main_process
+    from v2c_drake.kit.recipes import load_recipe
 
     refuse_shifted(args.data)
     config = resolve(args.config) if args.config else CONFIGS_DIR / f"{args.detector}.yaml"
@@ -44,7 +45,7 @@ def _eval(args: argparse.Namespace) -> None:
     from v2c_drake.apps.detector_eval import detector_for, evaluate, format_table
     from v2c_drake.data.verify import check_gnet_split
     from v2c_drake.io import write_text_atomic
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     device = resolve_device(args.device)
     detect = detector_for(args.detector, args.weights, args.input, device)  # missing weights: before reading the set

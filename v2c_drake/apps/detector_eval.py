@@ -33,9 +33,9 @@ from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.detectors import check_name, load_detector
 from v2c_drake.detectors.localisation import localised_grasps
 from v2c_drake.gnet.grasp import Grasp
+from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.labels import CATEGORY_NAMES
 from v2c_drake.progress import progress_bar
-from v2c_drake.training import cpu_interface
 
 LOCALISATION = "oracle instance masks"
 

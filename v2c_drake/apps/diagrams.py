@@ -56,15 +56,14 @@ from v2c_drake.cnet.maskers import demo_to_robot_scale
 from v2c_drake.commands import Task
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import GNet
+from v2c_drake.kit.devices import resolve_device
 from v2c_drake.paths import resolve
 from v2c_drake.planning.grasp_pose import CameraModel
 from v2c_drake.planning.plan import PickUp, PlanConfig
-from v2c_drake.scenario import (CNetCaption, DetectorGrasps, GNetGrasps, GraspDetector, OracleCaption,
-                                OracleGrasps, PythonCaption, PythonGrasps, Scenario, V2CCaption,
+from v2c_drake.scenario import (ROBOT_CAMERA, CNetCaption, DetectorGrasps, GNetGrasps, GraspDetector,
+                                OracleCaption, OracleGrasps, PythonCaption, PythonGrasps, Scenario, V2CCaption,
                                 resolve_placements)
-from v2c_drake.training import resolve_device
 
-ROBOT_CAMERA = "robot_camera"
 STATION_DEPTH = 2  # imitation -> pick_place -> station: the depth at which the station is a box
 
 

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import pathlib
 
 from v2c_drake.apps.arguments import (IMAGE_COUNT, add_device_argument, checked_output, nonnegative_int,
                                       output_file, output_folder, positive_int, seed, shift_names)
 from v2c_drake.paths import CONFIGS_DIR, gnet_weights, resolve
+
+# `train gnet`'s choices: gnet.train's INPUT_CHANNELS, ARCHS and OPTIMIZER_DEFAULTS (which import torch)
+GNET_INPUTS, GNET_ARCHS, GNET_OPTIMIZERS = ("rgbd", "rgb"), ("slim", "paper"), ("adam", "sgd")
 
 
 
@@ -29,7 +31,8 @@ def _train(args: argparse.Namespace) -> None:
 
     from v2c_drake.gnet.train import GNetRecipe, override, train
     from v2c_drake.shifts import refuse_shifted
-    from v2c_drake.training import is_main_process, load_recipe
+    from v2c_drake.kit.distributed import is_main_process
+    from v2c_drake.kit.recipes import load_recipe
 
     refuse_shifted(args.data)
     default = CONFIGS_DIR / f"gnet_{args.input or 'rgbd'}.yaml"  # the shipped network's
@@ -57,7 +60,7 @@ def _eval(args: argparse.Namespace) -> None:
     from v2c_drake.data.verify import check_gnet_split
     from v2c_drake.gnet.model import GNet
     from v2c_drake.io import write_text_atomic
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     device = resolve_device(args.device)
     check_gnet_split(args.data, args.split, progress=False)  # a missing or broken set or split: before any work
@@ -99,8 +102,8 @@ def add_commands(data, train, evaluate, commands) -> None:
     p.add_argument("--data", required=True, help="data set directory")
     p.add_argument("--out", type=output_file(".pt"),
                    help="weights file to write (default out/gnet_<input>.pt; checkpoint: OUT.ckpt)")
-    p.add_argument("--input", choices=("rgbd", "rgb"), help="rgbd (default) or rgb")
-    p.add_argument("--arch", choices=("slim", "paper"),
+    p.add_argument("--input", choices=GNET_INPUTS, help="rgbd (default) or rgb")
+    p.add_argument("--arch", choices=GNET_ARCHS,
                    help="SegNet's widths: slim (the shipped networks', for CPUs) or paper (VGG16's, for a "
                         "GPU); default: the recipe's")
     p.add_argument("--epochs", type=positive_int, help="joint epochs of every stage")
@@ -108,8 +111,9 @@ def add_commands(data, train, evaluate, commands) -> None:
                    help="classifier epochs (the classifier alone on the SegNet's own clusters) of every stage")
     p.add_argument("--batch-size", type=positive_int)
     p.add_argument("--seed", type=seed)
-    p.add_argument("--optimizer", help="adam (the shipped weights: AdamW, lr 2e-3) or sgd (the paper's: "
-                                       "lr 0.05, momentum 0.9, weight decay 5e-4)")
+    p.add_argument("--optimizer", choices=GNET_OPTIMIZERS,
+                   help="adam (the shipped weights: AdamW, lr 2e-3) or sgd (the paper's: "
+                        "lr 0.05, momentum 0.9, weight decay 5e-4)")
     p.add_argument("--init", help="GNet weights to start from (fine-tuning) instead of random weights")
     p.add_argument("--split-by-category", action=argparse.BooleanOptionalAction,
                    help="take clusters per predicted category (touching objects stay apart)")

@@ -34,9 +34,9 @@ from collections import Counter
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.gnet.grasp import Grasp, rectangle_iou, rectangle_matches
 from v2c_drake.gnet.model import GNet
+from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.labels import CATEGORY_NAMES
 from v2c_drake.progress import progress_bar
-from v2c_drake.training import cpu_interface
 
 SQUARE_ASPECT = 0.85  # short / long side at or above this: the 90-degree turn is equivalent
 ROUND_FILL = 0.88  # visible pixels / rectangle area below this (and square): any angle

@@ -13,7 +13,7 @@ from v2c_drake.parallel import check_workers, parse_shard
 def _eval_grasp(args: argparse.Namespace) -> None:
     from v2c_drake.apps.grasp_trials import format_table, grasp_detector_for, run_grasp_trials
     from v2c_drake.scenario import on_device
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     shard, workers = parse_shard(args.shard), check_workers(args.workers)
     resolve_device(args.device)  # a GPU this machine lacks: one line before the first trial

@@ -247,7 +247,7 @@ def markdown(results: dict) -> str:
                   "| condition | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
         for condition, row in s["figures"].items():
             drops = s["drops"].get(condition, {})
-            cells = [_figure(row[c]) + ("" if drops.get(c) is None else f" ({-drops[c]:+.0f})") for c in columns]
+            cells = [_figure(row[c]) + ("" if drops.get(c) is None else f" ({0.0 - drops[c]:+.0f})") for c in columns]
             lines.append(f"| {condition} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines) + "\n"

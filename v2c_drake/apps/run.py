@@ -154,9 +154,13 @@ def _categories_by_instance(scenario: Scenario) -> dict[str, str]:
     return {p.name: p.category for p in resolve_placements(scenario)}
 
 
+def _plant(diagram):
+    """The station's MultibodyPlant inside an imitation diagram (``make_imitation_diagram``)."""
+    return diagram.GetSubsystemByName("pick_place").GetSubsystemByName("station").GetSubsystemByName("plant")
+
+
 def _object_poses(diagram, context, scenario: Scenario) -> dict:
-    plant = diagram.GetSubsystemByName("pick_place").GetSubsystemByName("station") \
-        .GetSubsystemByName("plant")
+    plant = _plant(diagram)
     plant_context = plant.GetMyContextFromRoot(context)
     return {name: plant.EvalBodyPoseInWorld(
         plant_context, plant.GetBodyByName("body", plant.GetModelInstanceByName(name)))
@@ -232,8 +236,7 @@ def run_step(scenario: Scenario, index: int, positions: np.ndarray | None,
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     context.SetTime(start_time)
-    plant = diagram.GetSubsystemByName("pick_place").GetSubsystemByName("station") \
-        .GetSubsystemByName("plant")
+    plant = _plant(diagram)
     plant_context = plant.GetMyMutableContextFromRoot(context)
     if positions is not None:
         plant.SetPositions(plant_context, positions)

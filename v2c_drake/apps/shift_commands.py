@@ -16,7 +16,7 @@ TIME_HELP = "at the default sizes the suite takes about 40 minutes on 2 cores (-
 def _eval_shifts(args: argparse.Namespace) -> None:
     from v2c_drake.apps.shift_eval import SuiteSize, SuiteWeights, format_table, run_suite
     from v2c_drake.shifts import SHIFT_NAMES
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     shard, workers = parse_shard(args.shard), check_workers(args.workers)
     size = SuiteSize(images=args.images, grasp_trials=args.grasp_trials, clips=args.clips,

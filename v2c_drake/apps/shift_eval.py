@@ -83,7 +83,7 @@ def run_step(condition: str, figure: str, size: SuiteSize, work: pathlib.Path, w
     ``device``."""
     from v2c_drake.paths import SHIPPED_WEIGHTS, gnet_weights, resolve
     from v2c_drake.scenario import on_device
-    from v2c_drake.training import resolve_device
+    from v2c_drake.kit.devices import resolve_device
 
     shifts = _step_shifts(condition)
     data_seed = DATA_SEED_OFFSET + size.seed

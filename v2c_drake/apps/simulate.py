@@ -15,10 +15,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 from systems.camera_recorder import CameraRecorder
 from systems.station import make_station, ur5_default_state
 from v2c_drake.io import write_text_atomic
-from v2c_drake.scenario import Scenario, resolve_placements
+from v2c_drake.scenario import ROBOT_CAMERA, Scenario, resolve_placements
 from v2c_drake.video import write_video
-
-ROBOT_CAMERA = "robot_camera"
 
 
 @dataclasses.dataclass

@@ -25,21 +25,20 @@ from v2c_drake import labels
 from v2c_drake.apps.grasp_trials import grasp_detector_for
 from v2c_drake.apps.run import run_scenario
 from v2c_drake.blocks import GRASP_FIELD, make_caption_block
+from v2c_drake.cnet.inference import VideoCaptioner
 from v2c_drake.commands import Command
 from v2c_drake.errors import BlockError
 from v2c_drake.io import write_text_atomic
+from v2c_drake.kit.devices import resolve_device
 from v2c_drake.parallel import worker_pool
-from v2c_drake.cnet.inference import VideoCaptioner
 from v2c_drake.paths import DEFAULT_SCENARIO, resolve
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (Captioner, CNetCaption, DemonstrationConfig, GraspDetector, ObjectConfig,
                                 OracleCaption, OracleGrasps, PlacementRegion, PythonCaption, Scenario, V2CCaption,
                                 load_scenario, on_device, shifted_scenario)
 from v2c_drake.shifts import check_shifts
-from v2c_drake.training import resolve_device
 
 REGION = PlacementRegion(x=[0.36, 0.66], y=[-0.26, 0.26])
-MIN_COLOUR_DISTANCE = 0.25  # object and target must differ in colour for the VDM to see the move
 CAPTIONERS = {"cnet": CNetCaption, "v2c": V2CCaption}  # the learned ones
 
 
@@ -67,11 +66,6 @@ def caption_block(captioner: str, weights: CaptionWeights = CaptionWeights(), de
     return CAPTIONERS[captioner](**{k: v for k, v in given.items() if v is not None}, device=device)
 
 
-def _distinct_colours(a: str, b: str) -> bool:
-    difference = np.abs(np.subtract(labels.category(a).colour, labels.category(b).colour))
-    return float(difference.max()) >= MIN_COLOUR_DISTANCE
-
-
 def task_scenario(seed: int, captioner: Captioner = OracleCaption(), detector: GraspDetector = OracleGrasps(),
                   base: Scenario | None = None, shifts: tuple[str, ...] = ()) -> Scenario:
     """The table and demonstration of task ``seed`` (see the module docstring) under the
@@ -87,7 +81,7 @@ def task_scenario(seed: int, captioner: Captioner = OracleCaption(), detector: G
             obj, target = rng.choice(blocks, 2, replace=False)
         else:
             obj, target = rng.choice(fruits), rng.choice(containers)
-        if _distinct_colours(obj, target):
+        if labels.colours_distinct(obj, target):
             break
     others = [n for n in labels.CATEGORY_NAMES if n not in (obj, target)]
     distractors = list(rng.choice(others, int(rng.integers(2, 4)), replace=False))

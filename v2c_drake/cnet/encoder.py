@@ -27,8 +27,8 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from v2c_drake.kit.weights import load_weights
 from v2c_drake.labels import NUM_CLASSES
-from v2c_drake.training import load_weights
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

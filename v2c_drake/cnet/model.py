@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from v2c_drake.cnet.backbones import BACKBONES
 from v2c_drake.commands import BOS_ID, EOC_ID, PAD_ID, VOCAB, VOCABULARY, Vocabulary
 from v2c_drake.errors import InputError
-from v2c_drake.training import load_weights, save_weights
+from v2c_drake.kit.weights import load_weights, save_weights
 
 TRAIN_HINT = "train one with `v2c train cnet --data DIR --model cnet|cnet_map|v2c --out FILE`"
 
@@ -298,7 +298,7 @@ class CNet(nn.Module):
     # -- weights files ----------------------------------------------------------------------
 
     def save(self, path: str | os.PathLike, recipe: dict | None = None) -> None:
-        """Write the weights file (``training.save_weights``) to ``path`` atomically; ``recipe``:
+        """Write the weights file (``kit.weights.save_weights``) to ``path`` atomically; ``recipe``:
         the recipe dict it was trained by, if any."""
         save_weights(path, self, recipe)
 

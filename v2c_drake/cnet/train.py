@@ -9,7 +9,7 @@ Three steps, each resumable:
    frame, which of the 17 categories are on the table (multi-label) and which hand is in view
    (none/right/left); for the moved view, which category moved, for the target view, onto/into
    which (softmax, "none" for wait). Each image supervises only its own heads
-   (``encoder_loss``). AdamW with a one-cycle learning rate (``training.Schedule``). Written to
+   (``encoder_loss``). AdamW with a one-cycle learning rate (``kit.optim.Schedule``). Written to
    ``models/weights/frame_encoder.pt``.
 2. ``extract_features``: F(I_t) of the 30 uniformly sampled frames and F(V) (the two views'
    features side by side, and the whole VDM's: ``encode_clip``) of every clip, by
@@ -23,13 +23,13 @@ Three steps, each resumable:
    by; the test split is for reporting only). On the 2,000-clip set's cached features that schedule
    and decay took CNet's held-out exact accuracy from 0.928 (constant-rate Adam) to 0.935-0.938.
 
-Both trainers checkpoint every epoch to ``<out>.ckpt`` (``training.save_checkpoint``) and a rerun
+Both trainers checkpoint every epoch to ``<out>.ckpt`` (``kit.checkpoints.save_checkpoint``) and a rerun
 resumes there, bit-exactly; the checkpoint stays when the run ends, so a rerun with more epochs
 extends it (the schedule stretched). The VDM's object masks come from ``maskers`` (``masker``:
 gnet, GNet-RGB's, or ground_truth, the clips' rendered masks).
 
 Both run on a device (the CPU, or a GPU with mixed precision) and, under torchrun, in several
-processes, each taking its share of every batch (``training.Process``), so that they train the
+processes, each taking its share of every batch (``kit.distributed.Process``), so that they train the
 network one process would, to float rounding.
 """
 
@@ -54,10 +54,13 @@ from v2c_drake.commands import HANDS, PAD_ID, encode, parse
 from v2c_drake.data.demo_clips import clip_record, instance_masks, load_split
 from v2c_drake.data.iit_v2c import Clip
 from v2c_drake.errors import InputError
+from v2c_drake.kit.checkpoints import checkpoint_path, save_checkpoint, start_run
+from v2c_drake.kit.distributed import start_process
+from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig
+from v2c_drake.kit.recipes import recipe_dict
+from v2c_drake.kit.weights import save_weights
 from v2c_drake.paths import SHIPPED_WEIGHTS, repo_relative, resolve
 from v2c_drake.progress import progress_bar
-from v2c_drake.training import (OptimizerConfig, Schedule, ScheduleConfig, checkpoint_path, recipe_dict,
-                                save_checkpoint, save_weights, start_process, start_run)
 from v2c_drake.video import read_video
 
 K = labels.NUM_CLASSES
@@ -228,7 +231,7 @@ def train_encoder(data: str | pathlib.Path | list[str | pathlib.Path],
                   recipe: EncoderRecipe = EncoderRecipe(), progress: bool = True, device: str = "cpu") -> dict:
     """Pre-trains the frame encoder on the training splits of ``data`` (one data set folder or
     several, joined) by ``recipe`` (module docstring) on ``device`` (under torchrun, as one of its
-    processes: ``training.start_process``) and writes it to ``out``; resumes from ``<out>.ckpt``.
+    processes: ``kit.distributed.start_process``) and writes it to ``out``; resumes from ``<out>.ckpt``.
     Returns a summary dict."""
     proc = start_process(device)
     progress = progress and proc.main
@@ -280,7 +283,7 @@ def train_caption_model(data: str | pathlib.Path | list[str | pathlib.Path], out
                         recipe: CaptionRecipe = CaptionRecipe(), progress: bool = True, device: str = "cpu") -> dict:
     """Trains CNet or V2C (``recipe.model.use_vdm``) by ``recipe`` on the cached features of the
     training splits of ``data`` (one data set folder or several, joined) on ``device`` (under
-    torchrun, as one of its processes: ``training.start_process``) and writes ``out``; resumes
+    torchrun, as one of its processes: ``kit.distributed.start_process``) and writes ``out``; resumes
     from ``<out>.ckpt``. The val exact reported after each epoch is on the first folder's val
     split. With the backbone "ours" the frame encoder is pre-trained first on the first folder
     (``EncoderRecipe`` with the recipe's masker and seed) if ``recipe.encoder`` does not exist;

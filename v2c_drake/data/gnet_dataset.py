@@ -167,9 +167,9 @@ def _read(path: pathlib.Path, flags: int) -> np.ndarray:
     return image
 
 
-def dataset_indices(root: str | pathlib.Path, split: str = "all") -> list[int]:
+def dataset_indices(root: str | pathlib.Path, split: str = "all", images: int | None = None) -> list[int]:
     """Indices of the complete images of the set at ``root`` in ``split`` (train, val, test,
-    all); InputError if the directory holds none."""
+    all), among its first ``images`` images (None: all); InputError if it holds none."""
     root = pathlib.Path(root)
     if split not in SPLITS:
         raise InputError(f"split {split!r}: allowed {', '.join(SPLITS)}")
@@ -179,6 +179,10 @@ def dataset_indices(root: str | pathlib.Path, split: str = "all") -> list[int]:
     for path in sorted(root.glob("[0-9][0-9][0-9][0-9][0-9][0-9].json")):
         if split == "all" or read_record(path)["split"] == split:
             indices.append(int(path.stem))
+    if indices and images is not None:
+        indices = [i for i in indices if i < images]
+        if not indices:
+            raise InputError(f"{root}: no images in split {split!r} among its first {images}")
     if not indices:
         raise InputError(f"{root}: no complete GNet images in split {split!r}; "
                          f"make some with `v2c data gnet --out {root} --images N`"

@@ -30,7 +30,6 @@ import math
 from collections.abc import Sequence
 
 import torch
-import torch.nn.functional as F
 
 from v2c_drake.gnet.grasp import Grasp
 

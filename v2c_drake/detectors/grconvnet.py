@@ -67,7 +67,8 @@ from v2c_drake.detectors.layers import conv_bn_relu
 from v2c_drake.detectors.loss_terms import LossTerm
 from v2c_drake.gnet.grasp import Grasp, wrap_half_pi
 from v2c_drake.gnet.model import preprocess
-from v2c_drake.training import cpu_interface, load_weights, save_weights
+from v2c_drake.kit.devices import cpu_interface
+from v2c_drake.kit.weights import load_weights, save_weights
 
 MAPS = ("quality", "cos", "sin", "width")  # the output channels, in order
 INPUT_CHANNELS = 4  # R, G, B and the table height map
@@ -188,7 +189,7 @@ class GRConvNet(nn.Module):
         return decode_grasps(maps, rgb.shape[:2], self.config, **decode)
 
     def save(self, path: str | os.PathLike, recipe: dict | None = None) -> None:
-        """Write the weights file (``training.save_weights``) to ``path`` atomically."""
+        """Write the weights file (``kit.weights.save_weights``) to ``path`` atomically."""
         save_weights(path, self, recipe)
 
     @classmethod

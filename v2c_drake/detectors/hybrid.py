@@ -52,7 +52,8 @@ from v2c_drake.detectors.layers import conv_bn_relu
 from v2c_drake.detectors.loss_terms import LossTerm
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import preprocess
-from v2c_drake.training import cpu_interface, load_weights, save_weights
+from v2c_drake.kit.devices import cpu_interface
+from v2c_drake.kit.weights import load_weights, save_weights
 
 if TYPE_CHECKING:
     from v2c_drake.data.gnet_dataset import Example
@@ -219,7 +220,7 @@ class HybridGrasp(nn.Module):
         return A.rects_to_grasps(rects, scores, A.image_scale(image_size, size))
 
     def save(self, path: str | os.PathLike, recipe: dict | None = None) -> None:
-        """Write the weights file (``training.save_weights``) to ``path`` atomically."""
+        """Write the weights file (``kit.weights.save_weights``) to ``path`` atomically."""
         save_weights(path, self, recipe)
 
     @classmethod

@@ -57,7 +57,8 @@ from v2c_drake.detectors.loss_terms import LossTerm
 from v2c_drake.gnet.colour_mask import mask_box
 from v2c_drake.gnet.grasp import Grasp, scaled_min_cluster_pixels, wrap_half_pi
 from v2c_drake.gnet.model import preprocess
-from v2c_drake.training import cpu_interface, load_weights, save_weights
+from v2c_drake.kit.devices import cpu_interface
+from v2c_drake.kit.weights import load_weights, save_weights
 
 TARGETS = ("x", "y", "cos", "sin", "opening", "jaw")  # the regressed numbers, in order
 TRAIN_HINT = "train one with `v2c train detector --detector multimodal --data DIR --out FILE`"
@@ -161,7 +162,7 @@ class MultiModalGrasp(nn.Module):
         return [crop.decode(prediction)]
 
     def save(self, path: str | os.PathLike, recipe: dict | None = None) -> None:
-        """Write the weights file (``training.save_weights``) to ``path`` atomically."""
+        """Write the weights file (``kit.weights.save_weights``) to ``path`` atomically."""
         save_weights(path, self, recipe)
 
     @classmethod

@@ -2,10 +2,10 @@
 
 Each detector has its recipe dataclass (``GRConvNetRecipe``, ``MultiModalRecipe``,
 ``HybridRecipe``, ``MultiObjectRecipe``: the network's config and a ``DetectorTrainConfig``) and
-its recipe file, ``configs/<detector>.yaml``, read by ``training.load_recipe``. The networks are
+its recipe file, ``configs/<detector>.yaml``, read by ``kit.recipes.load_recipe``. The networks are
 trained from scratch, from random weights: the papers start from ImageNet-trained weights
 (ResNet-50, ZF-net), which cannot be had here (no downloads, no torchvision). So every recipe
-trains by AdamW with a warm-up and a cosine (``training.Schedule``), our choice for random
+trains by AdamW with a warm-up and a cosine (``kit.optim.Schedule``), our choice for random
 weights on two CPU cores (GNet needed Adam there too: ``gnet.train``), not the papers' SGD.
 
 The data: GNet's. The training split's images (the first ``train.images`` of the set, or all)
@@ -18,18 +18,18 @@ run's generator, ``train.batch_size`` examples a step (images; Multi-Modal: crop
 each network defines (``loss``; the anchor detectors draw their minibatches of references from
 the run's generator too). After each epoch the mean loss of up to ``train.val_images`` val-split
 images (their crops for Multi-Modal; the training images when the set has no val image) in
-eval mode is recorded, and the run's state goes to ``<out>.ckpt`` (``training.save_checkpoint``),
+eval mode is recorded, and the run's state goes to ``<out>.ckpt`` (``kit.checkpoints.save_checkpoint``),
 from which a rerun resumes, bit-exactly on the CPU (the weights of a run killed after an epoch
 and resumed are those of one never interrupted). A checkpoint of other settings (anything but
 the epoch count, which may grow: the cosine then stretches) is refused. The weights file
-(``training.save_weights``) records the recipe.
+(``kit.weights.save_weights``) records the recipe.
 
 ``cache`` keeps every example in memory after its first read, floating-point tensors as float16
 (as GNet's cache): later epochs skip the PNG decoding and target making. With
 ``loader_workers`` > 0 the examples are read by DataLoader worker processes instead, every
 epoch (the same examples in the same batches).
 
-A run takes a device (``training.Process``: the CPU, or a GPU with mixed precision) and, under
+A run takes a device (``kit.distributed.Process``: the CPU, or a GPU with mixed precision) and, under
 torchrun, several processes, each computing its share of every global batch. Each loss is a sum
 of means kept as sums and counts (``loss_terms``): a process divides its sums by the counts of
 the whole batch, and the reference minibatches of each image are drawn from a generator seeded
@@ -49,18 +49,22 @@ from dataclasses import asdict, dataclass
 import torch
 
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
-from v2c_drake.detectors import check_name
-from v2c_drake.detectors.grconvnet import GRConvNet, GRConvNetConfig, GRConvNetDataset
+from v2c_drake.detectors import check_name, network_class
+from v2c_drake.detectors.grconvnet import GRConvNetConfig, GRConvNetDataset
 from v2c_drake.detectors.hybrid import HybridConfig, HybridGrasp
 from v2c_drake.detectors.hybrid import training_pair as hybrid_pair
-from v2c_drake.detectors.multimodal import MultiModalConfig, MultiModalDataset, MultiModalGrasp
+from v2c_drake.detectors.loss_terms import LossTerm, combine, parts
+from v2c_drake.detectors.multimodal import MultiModalConfig, MultiModalDataset
 from v2c_drake.detectors.multiobject import MultiObjectConfig, MultiObjectGrasp
 from v2c_drake.detectors.multiobject import training_pair as multiobject_pair
-from v2c_drake.detectors.loss_terms import LossTerm, combine, parts
 from v2c_drake.errors import InputError
+from v2c_drake.kit.checkpoints import checkpoint_path, save_checkpoint, start_run
+from v2c_drake.kit.devices import map_tensors
+from v2c_drake.kit.distributed import Process, start_process
+from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig
+from v2c_drake.kit.recipes import recipe_dict
+from v2c_drake.kit.weights import save_weights
 from v2c_drake.progress import progress_bar
-from v2c_drake.training import (OptimizerConfig, Process, Schedule, ScheduleConfig, checkpoint_path, map_tensors,
-                                recipe_dict, save_checkpoint, save_weights, start_process, start_run)
 
 DATA = "v2c data gnet --out data/gnet --images 5160 --seed 0"  # the set the recipes assume (GNet's)
 STAGE = "train"  # the checkpoint's stage (one stage)
@@ -187,20 +191,6 @@ class CachedDataset(torch.utils.data.Dataset):
         return map_tensors(self.items[k], lambda t: t.float() if t.is_floating_point() else t)
 
 
-def split_indices(root: pathlib.Path, split: str, images: int | None) -> list[int]:
-    """``dataset_indices`` of ``split`` among the set's first ``images`` images (None: all)."""
-    indices = [i for i in dataset_indices(root, split) if images is None or i < images]
-    if not indices:
-        raise InputError(f"{root}: no images in split {split!r} among its first {images}")
-    return indices
-
-
-def network(detector: str, config) -> torch.nn.Module:
-    """A new network of detector ``detector`` with ``config``, random weights."""
-    return {"grconvnet": GRConvNet, "multimodal": MultiModalGrasp, "hybrid": HybridGrasp,
-            "multiobject": MultiObjectGrasp}[detector](config)
-
-
 class LossTerms(torch.nn.Module):
     """A detector's ``loss_terms`` as a module's forward, for DistributedDataParallel to wrap:
     (inputs, targets, generators) -> {name: LossTerm}; the anchor detectors draw their
@@ -231,8 +221,8 @@ def train(detector: str, data: str | pathlib.Path, out: str | pathlib.Path, reci
           log=print, device: str = "cpu", loader_workers: int = 0) -> list[dict]:
     """Makes the weights file ``out`` of detector ``detector`` from the set at ``data`` by
     ``recipe`` (its ``RECIPES`` dataclass), resuming from ``<out>.ckpt`` where there is one (see
-    the module docstring), on ``device`` (``training.resolve_device``'s names; under torchrun,
-    one of its processes: ``training.start_process``), the training examples read by
+    the module docstring), on ``device`` (``kit.devices.resolve_device``'s names; under torchrun,
+    one of its processes: ``kit.distributed.start_process``), the training examples read by
     ``loader_workers`` DataLoader worker processes (0: by this one, which then keeps them in
     memory when the recipe's ``cache`` is on). Returns the per-epoch history: dicts with
     ``epoch``, ``loss_total`` and the loss's parts (``loss_<part>``), ``val_loss``, ``steps``
@@ -244,9 +234,9 @@ def train(detector: str, data: str | pathlib.Path, out: str | pathlib.Path, reci
     if not isinstance(recipe, RECIPES[detector]):
         raise TypeError(f"a {detector} run takes a {RECIPES[detector].__name__}, got {type(recipe).__name__}")
     config, root, out = recipe.train, pathlib.Path(data), pathlib.Path(out)
-    train_indices = split_indices(root, "train", config.images)
+    train_indices = dataset_indices(root, "train", config.images)
     try:
-        val_indices = split_indices(root, "val", config.images)
+        val_indices = dataset_indices(root, "val", config.images)
     except InputError:  # a tiny set may have no val image: validate on training images then
         val_indices = train_indices
     train_set = examples(detector, root, recipe.model, train_indices)
@@ -261,7 +251,7 @@ def train(detector: str, data: str | pathlib.Path, out: str | pathlib.Path, reci
                 "train": {k: v for k, v in asdict(config).items() if k != "epochs"},
                 "examples": len(train_set)}
     ckpt_path = checkpoint_path(out)
-    run = start_run(ckpt_path, settings, config.seed, lambda: network(detector, recipe.model), config.optimizer, proc)
+    run = start_run(ckpt_path, settings, config.seed, lambda: network_class(detector)(recipe.model), config.optimizer, proc)
     model, optimizer, scaler, generator, done, history = (run.model, run.optimizer, run.scaler, run.generator,
                                                           run.epoch, run.history)
     if done:

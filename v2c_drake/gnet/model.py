@@ -44,7 +44,6 @@ import cv2
 import numpy as np
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 from v2c_drake.gnet.classifier import Classifier, ClassifierConfig
 from v2c_drake.gnet.colour_mask import classifier_input, colour_mask
@@ -53,8 +52,8 @@ from v2c_drake.gnet.grasp import (Cluster, Grasp, find_clusters, find_clusters_b
 from v2c_drake.gnet.height_map import HEIGHT_SCALE_M, fill_holes, table_height_map
 from v2c_drake.gnet.segnet import SegNet, SegNetConfig
 from v2c_drake.gnet.upsample import full_size_segmentation
+from v2c_drake.kit.weights import load_weights, save_weights
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
-from v2c_drake.training import load_weights, save_weights
 
 INPUT_CHANNELS = {"rgbd": 4, "rgb": 3}
 TRAIN_HINT = "train one with `v2c train gnet --data DIR --out FILE`"
@@ -147,8 +146,8 @@ def segmentation_target(
     labels: np.ndarray, num_classes: int = 2, resolution: tuple[int, int] | None = (180, 240)
 ) -> torch.Tensor:
     """Per-pixel label image (HxW ints, 0 = background, class index = position in CATEGORY_NAMES
-    + 1) -> (h, w) long target for ``GNet.loss``: object = 1 when ``num_classes`` is 2, the class
-    index when it is 18. Resized with nearest neighbour."""
+    + 1) -> (h, w) long target of the segmentation loss (``gnet.train.JointLoss``): object = 1
+    when ``num_classes`` is 2, the class index when it is 18. Resized with nearest neighbour."""
     labels = np.asarray(labels)
     if resolution is not None and labels.shape != tuple(resolution):
         labels = cv2.resize(labels.astype(np.uint8), resolution[::-1], interpolation=cv2.INTER_NEAREST)
@@ -201,30 +200,6 @@ class GNet(nn.Module):
         seg = self.segnet(images)
         cls = self.classifier(crops) if crops is not None and len(crops) else None
         return seg, cls
-
-    def loss(self, batch: dict) -> tuple[torch.Tensor, dict[str, float]]:
-        """The multi-task loss L = L_seg + L_cls (paper eqs. 3-5), and its parts as floats.
-
-        ``batch``:
-          "images":      (B, C, h, w) float, ``preprocess`` outputs stacked (h, w = resolution)
-          "seg_target":  (B, h, w) long, ``segmentation_target`` outputs stacked (0..K-1)
-          "crops":       (N, 3, S, S) float, ``classifier_input`` of each ground-truth object's
-                         mask on its full-size rgb image (N may be 0)
-          "crop_labels": (N,) long in 0..16, position of the object's category in CATEGORY_NAMES
-                         (its class index - 1)
-          "seg_weight":  optional (K,) float, a weight per segmentation class (SegNet's class
-                         balancing); the pixel losses are then a weighted mean
-        L_seg is the pixel-wise cross entropy averaged over all B*h*w pixels, L_cls the cross
-        entropy averaged over the N crops (0 when N is 0).
-        """
-        seg, cls = self(batch["images"], batch.get("crops"))
-        seg_loss = F.cross_entropy(seg, batch["seg_target"], weight=batch.get("seg_weight"))
-        if cls is None:
-            cls_loss = seg_loss.new_zeros(())
-        else:
-            cls_loss = F.cross_entropy(cls, batch["crop_labels"])
-        total = seg_loss + cls_loss
-        return total, {"total": total.item(), "seg": seg_loss.item(), "cls": cls_loss.item()}
 
     @contextlib.contextmanager
     def _evaluating(self):
@@ -282,7 +257,7 @@ class GNet(nn.Module):
         return Detection(grasps, object_mask, colour_mask(rgb, object_mask))
 
     def save(self, path: str | os.PathLike, recipe: dict | None = None) -> None:
-        """Write the weights file (``training.save_weights``) to ``path`` atomically; ``recipe``:
+        """Write the weights file (``kit.weights.save_weights``) to ``path`` atomically; ``recipe``:
         the recipe dict it was trained by, if any."""
         save_weights(path, self, recipe)
 

@@ -7,7 +7,7 @@ the segmentation, and the classifier's cross entropy on the colour-mask crops of
 visible objects (ground-truth instance masks; at most ``max_crops`` of them per step, drawn at
 random, which bounds the step's cost). The learning rate warms up linearly over the first
 ``schedule.warmup`` steps and then follows a cosine to zero at the last step
-(``training.Schedule``).
+(``kit.optim.Schedule``).
 
 Optimiser "adam" (AdamW, peak lr 2e-3, weight decay 1e-4) is what the shipped weights were
 trained with and the default; "sgd" is the paper's (``PAPER_SGD``: momentum 0.9, weight decay
@@ -40,14 +40,14 @@ A recipe's ``stages`` run in order, each starting from the weights of the one be
 from ``init``, or random weights); a stage before the last writes its weights beside ``out`` as
 ``<out stem>.<stage name>.pt``. A stage's ``runs`` each go on from the last one's checkpoint with
 larger epoch counts, as a run was extended by resuming it (which stretches the cosine). Every
-epoch's state goes to ``<weights>.ckpt`` (``training.save_checkpoint``: stage "joint" or
+epoch's state goes to ``<weights>.ckpt`` (``kit.checkpoints.save_checkpoint``: stage "joint" or
 "classifier"), a rerun resumes from it, bit-exactly, and a checkpoint of other settings (all but
 the epoch counts and ``split_by_category``, which only changes how clusters are taken) is
 refused. Per-epoch metrics: the mean loss parts and a quick foreground IoU on up to
 ``val_images`` val-split images at the network's resolution.
 
 Training runs on a device (``train``'s ``device``: the CPU, or a GPU with mixed precision) and,
-under torchrun, in several processes (``training.Process``): each reads its share of every
+under torchrun, in several processes (``kit.distributed.Process``): each reads its share of every
 batch's images and takes its share of the batch's crops, so the processes train the network
 one process would, to float rounding. DataLoader worker processes may read the images
 (``loader_workers``) in the same batches. ``ARCHS`` names SegNet's widths: the shipped slim
@@ -73,12 +73,14 @@ from v2c_drake.gnet.augment import blur, blur_draws, colour_gains, relight, repa
 from v2c_drake.gnet.colour_mask import classifier_input
 from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
+from v2c_drake.kit.checkpoints import checkpoint_path, load_checkpoint, restore, save_checkpoint
+from v2c_drake.kit.devices import cpu_interface, seed_everything
+from v2c_drake.kit.distributed import Process, start_process
+from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig, make_optimizer
+from v2c_drake.kit.recipes import recipe_dict
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
 from v2c_drake.paths import resolve
 from v2c_drake.progress import progress_bar
-from v2c_drake.training import (OptimizerConfig, Process, Schedule, ScheduleConfig, checkpoint_path,
-                                cpu_interface, load_checkpoint, make_optimizer, recipe_dict, restore,
-                                save_checkpoint, seed_everything, start_process)
 
 SHIPPED_ADAM = OptimizerConfig("adam", lr=2e-3, weight_decay=1e-4)
 PAPER_SGD = OptimizerConfig("sgd", lr=0.05, weight_decay=5e-4, momentum=0.9)
@@ -169,17 +171,8 @@ def override(recipe: GNetRecipe, *, input: str | None = None, arch: str | None =
     classifier keeps its widths: the paper gives none); ``epochs`` and ``classifier_epochs`` set
     those of every run of every stage (a run left equal to the one before is dropped);
     ``optimizer`` keeps the recipe's parameters when it names the same optimiser, else takes
-    ``OPTIMIZER_DEFAULTS``; ``init`` is the first stage's starting weights."""
-    if input is not None and input not in INPUT_CHANNELS:
-        raise InputError(f"--input {input!r}: allowed {', '.join(INPUT_CHANNELS)}")
-    if arch is not None and arch not in ARCHS:
-        raise InputError(f"--arch {arch!r}: allowed {', '.join(ARCHS)}")
-    if optimizer is not None and optimizer not in OPTIMIZER_DEFAULTS:
-        raise InputError(f"--optimizer {optimizer!r}: allowed {', '.join(OPTIMIZER_DEFAULTS)}")
-    for flag, value, least in (("--epochs", epochs, 1), ("--classifier-epochs", classifier_epochs, 0),
-                               ("--batch-size", batch_size, 1)):
-        if value is not None and value < least:
-            raise InputError(f"{flag} must be >= {least}, got {value}")
+    ``OPTIMIZER_DEFAULTS``; ``init`` is the first stage's starting weights. The command line
+    checks the flags' values (``apps.gnet_commands``)."""
     model, train = recipe.model, recipe.train
     if input is not None:
         model = dataclasses.replace(model, input=input,
@@ -215,16 +208,8 @@ def stage_weights(out: str | pathlib.Path, stage: str) -> pathlib.Path:
     return out.with_name(f"{out.stem}.{stage}{out.suffix}")
 
 
-def image_indices(root: str | pathlib.Path, split: str, images: int | None = None) -> list[int]:
-    """``dataset_indices`` of ``split`` among the set's first ``images`` images (None: all)."""
-    indices = [i for i in dataset_indices(root, split) if images is None or i < images]
-    if not indices:
-        raise InputError(f"{root}: no images in split {split!r} among its first {images}")
-    return indices
-
-
 class GNetDataset(torch.utils.data.Dataset):
-    """Training examples for ``GNet.loss``: item i is a dict with "image" (C, h, w), "seg_target"
+    """Training examples for ``JointLoss``: item i is a dict with "image" (C, h, w), "seg_target"
     (h, w), "crops" (n, 3, S, S) and "crop_labels" (n,), for the n visible objects (see
     ``Example.visible_objects``); batch them with ``collate``. ``images``: only the set's first
     that many images (None: all).
@@ -239,7 +224,7 @@ class GNetDataset(torch.utils.data.Dataset):
                  cache: bool = False, images: int | None = None):
         self.root = pathlib.Path(root)
         self.config = config
-        self.indices = image_indices(self.root, split, images)
+        self.indices = dataset_indices(self.root, split, images)
         self._cache: dict[int, dict] | None = {} if cache else None
 
     def __len__(self) -> int:
@@ -274,8 +259,9 @@ class GNetDataset(torch.utils.data.Dataset):
 
 
 def collate(items: list[dict]) -> dict:
-    """A list of ``GNetDataset`` items -> the batch dict ``GNet.loss`` takes, with
-    "crop_counts" (B,), the number of crops of each image, besides."""
+    """A list of ``GNetDataset`` items -> a batch dict: "images" (B, C, h, w), "seg_target"
+    (B, h, w), "crops" (N, 3, S, S), "crop_labels" (N,) and "crop_counts" (B,), the number of
+    crops of each image."""
     return {
         "images": torch.stack([it["image"] for it in items]),
         "seg_target": torch.stack([it["seg_target"] for it in items]),
@@ -286,11 +272,12 @@ def collate(items: list[dict]) -> dict:
 
 
 class JointLoss(torch.nn.Module):
-    """``GNet.loss``'s L_seg and L_cls of one process's share of a global batch, as the share's
-    part of the global batch's: its pixels' cross entropies summed and divided by the global
-    batch's ``pixels``, its crops' by the global batch's ``crops`` (0: no crops anywhere, so no
-    L_cls and the classifier unused). In a single process these are GNet.loss's means, bit for
-    bit. A module, so that DistributedDataParallel wraps it: its forward is the network's."""
+    """The multi-task loss L = L_seg + L_cls (paper eqs. 3-5) of one process's share of a global
+    batch, as the share's part of the global batch's: L_seg its pixels' cross entropies summed
+    and divided by the global batch's ``pixels``, L_cls its crops' by the global batch's
+    ``crop_count`` (0: no crops anywhere, so no L_cls and the classifier unused). In a single
+    process these are the means over the batch's pixels and crops. A module, so that
+    DistributedDataParallel wraps it: its forward is the network's."""
 
     def __init__(self, model: GNet):
         super().__init__()
@@ -348,8 +335,8 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, recipe: GNetRecipe 
           device: str = "cpu", loader_workers: int = 0, progress: bool = True, log=print) -> list[dict]:
     """Makes the GNet weights file ``out`` from the set at ``data`` by ``recipe``: its stages in
     order, each resumed from its checkpoint where there is one (module docstring), on
-    ``device`` (``training.resolve_device``'s names; under torchrun, one of its processes:
-    ``training.start_process``), the training images read by ``loader_workers`` DataLoader
+    ``device`` (``kit.devices.resolve_device``'s names; under torchrun, one of its processes:
+    ``kit.distributed.start_process``), the training images read by ``loader_workers`` DataLoader
     worker processes (0: by this one). Returns the last stage's per-epoch history (dicts of
     floats: the joint epochs', then the classifier stage's)."""
     proc = start_process(device)
@@ -514,7 +501,7 @@ def cluster_crops(model: GNet, data: str | pathlib.Path, split: str = "train", m
     crop."""
     crops, labels = [], []
     root = pathlib.Path(data)
-    for index in progress_bar(image_indices(root, split, images), desc="classifier crops", unit="img",
+    for index in progress_bar(dataset_indices(root, split, images), desc="classifier crops", unit="img",
                               disable=not progress):
         ex = Example(root, index)
         objects = {o["instance"]: o for o in ex.visible_objects()}

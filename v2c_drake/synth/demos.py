@@ -82,7 +82,6 @@ FPS = 15
 WAIT_FRACTION = 0.05
 NUM_OBJECTS = (3, 8)
 REGION = PlacementRegion(x=[0.30, 0.75], y=[-0.35, 0.35], yaw_deg=[-180.0, 180.0])
-MIN_COLOUR_DISTANCE = 0.25  # max-channel distance of object and target colours (linear RGB)
 ENTRY_Y = 0.80  # |world y| (m) of the palm where the hand enters and leaves, out of view
 
 
@@ -121,10 +120,6 @@ def clip_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng([seed, index])
 
 
-def _colour_distance(a: str, b: str) -> float:
-    return float(np.max(np.abs(np.subtract(labels.category(a).colour, labels.category(b).colour))))
-
-
 def _pairs(placements) -> list[tuple[ObjectPlacement, ObjectPlacement]]:
     """(object, target) instance pairs that make a valid command with distinct colours."""
     out = []
@@ -138,7 +133,7 @@ def _pairs(placements) -> list[tuple[ObjectPlacement, ObjectPlacement]]:
                 Command.move(o.category, t.category)
             except InputError:
                 continue  # e.g. a fruit stacked on a block, or a block on one of its kind
-            if _colour_distance(o.category, t.category) >= MIN_COLOUR_DISTANCE:
+            if labels.colours_distinct(o.category, t.category):
                 out.append((o, t))
     return out
 
@@ -397,8 +392,7 @@ def _render_frames(spec: DemoSpec, camera: CameraConfig, builder: RobotDiagramBu
     moved_body = bodies[[p.name for p in spec.placements].index(spec.moved)] if spec.moved else None
 
     color_camera, _ = camera.MakeCameras()
-    world = scene_graph.world_frame_id() if hasattr(scene_graph, "world_frame_id") else \
-        scene_graph.model_inspector().world_frame_id()
+    world = scene_graph.world_frame_id()
     keys, X_PO, X_WO1 = demo_keyframes(spec, hand)
     intr = color_camera.core().intrinsics()
     X_CW = spec.X_WC.inverse()
