@@ -8,6 +8,8 @@ import json
 import re
 import sys
 
+import numpy as np
+
 import pytest
 import torch
 from pydrake.systems.framework import DiagramBuilder
@@ -204,15 +206,37 @@ def test_your_own_blocks_carry_out_the_demonstration(my_blocks, scenario_yaml, t
     assert my_blocks().FRAMES_SEEN == [68]
 
 
-def test_the_builtin_gnet_factory_gives_the_grasps_of_gnet_grasps(make_scenario):
+def test_the_builtin_gnet_factory_is_gnet_grasps(make_scenario):
     weights = gnet_weights("rgbd")
-    scenario = make_scenario(grasp_detector=f"!PythonGrasps {{factory: 'v2c_drake.blocks:gnet', "
-                                            f"args: {{weights: {weights}, input: rgbd}}}}")
-    (python, gnet), context = _diagram_with(
-        scenario, scenario.grasp_detector, GNetGrasps(weights=str(weights), input="rgbd"))
-    assert type(python).__name__ == "PythonGraspSystem" and type(gnet).__name__ == "GNetSystem"
-    grasps = _grasps(python, context)
-    assert len(grasps) == 4 and grasps == _grasps(gnet, context)
+    tag = GNetGrasps(weights=str(weights), input="rgbd")
+    for factory in ("gnet", "v2c_drake.blocks:gnet"):
+        scenario = make_scenario(grasp_detector=f"!PythonGrasps {{factory: '{factory}', "
+                                                f"args: {{weights: {weights}, input: rgbd}}}}")
+        assert scenario.grasp_detector == tag  # one block, on one device
+    (gnet,), context = _diagram_with(scenario, scenario.grasp_detector)
+    assert type(gnet).__name__ == "GNetSystem" and len(_grasps(gnet, context)) == 4
+
+
+def test_the_builtin_caption_factories_are_their_tags_at_the_scenario_s_mask_scale(make_scenario, four_blocks):
+    from v2c_drake.apps.diagrams import add_captioner
+    from v2c_drake.scenario import CNetCaption, V2CCaption
+    from systems.demo_video_source import DemoVideoSource
+
+    assert make_scenario(captioner="!PythonCaption {factory: v2c}").captioner == V2CCaption()
+    scenario = make_scenario(captioner="!PythonCaption {factory: 'v2c_drake.blocks:cnet', args: {device: cpu}}")
+    assert scenario.captioner == CNetCaption()
+    builder = DiagramBuilder()
+    source = builder.AddSystem(DemoVideoSource(np.zeros((2, 8, 8, 3), np.uint8), fps=15.0))
+    captioner = add_captioner(builder, scenario, source, DEMONSTRATED)
+    assert type(captioner).__name__ == "CNetSystem"  # with its VDM views, as the tag's
+    scale = demo_to_robot_scale(four_blocks.cameras["robot_camera"], four_blocks.demo_camera)
+    assert captioner.captioner.__self__.masker.scale == pytest.approx(scale)
+
+
+def test_a_builtin_factory_takes_its_tag_s_fields_only(make_scenario):
+    with pytest.raises(InputError, match=r"captioner\.args\.scale: the built-in 'cnet' is !CNetCaption, "
+                                         r"whose fields are weights, encoder, masker_weights, device"):
+        make_scenario(captioner="!PythonCaption {factory: cnet, args: {scale: 0.5}}")
 
 
 def test_builtins_are_named_by_their_short_names_too():
@@ -314,18 +338,19 @@ def test_a_factory_is_imported_and_called_when_the_diagram_is_built(make_scenari
     assert my_blocks() is not None and _grasps(python, context) == my_blocks().GRASPS
 
 
-def test_factory_args_are_yaml_scalars_or_lists_of_numbers(make_scenario, my_blocks):
+def test_factory_args_are_any_yaml_mapping_as_plain_python(make_scenario, my_blocks):
     scenario = make_scenario(grasp_detector="!PythonGrasps {factory: 'my_blocks:fixed_grasps', "
                                             "args: {n: 3, x: 0.5, flag: true, name: red, none: null, "
-                                            "box: [[1, 2], [3, 4]]}}")
-    args = scenario.grasp_detector.args
-    assert {k: v for k, v in args.items() if k != "box"} == {
-        "n": 3, "x": 0.5, "flag": True, "name": "red", "none": None}
-    assert args["box"].tolist() == [[1.0, 2.0], [3.0, 4.0]]
-    for bad in ("{options: {a: 1}}", "{names: [a, b]}"):  # refused, never misread
-        with pytest.raises(InputError, match="malformed scenario"):
-            make_scenario(grasp_detector=f"!PythonGrasps {{factory: 'my_blocks:fixed_grasps', "
-                                         f"args: {bad}}}")
+                                            "box: [[1, 2], [3, 4]], options: {a: 1, b: [x, y]}, "
+                                            "layers: [{width: 8}, {width: 16}]}}")
+    assert scenario.grasp_detector.args == {
+        "n": 3, "x": 0.5, "flag": True, "name": "red", "none": None, "box": [[1, 2], [3, 4]],
+        "options": {"a": 1, "b": ["x", "y"]}, "layers": [{"width": 8}, {"width": 16}]}
+    assert scenario.demonstrations[0].command == DEMONSTRATED  # the rest of the scenario as it was
+    for bad, message in (("[1, 2]", "grasp_detector.args: expected a mapping of argument names"),
+                         ("{pose: !Rpy {deg: [0, 0, 0]}}", "grasp_detector.args: holds a YAML tag")):
+        with pytest.raises(InputError, match=message):
+            make_scenario(grasp_detector=f"!PythonGrasps {{factory: 'my_blocks:fixed_grasps', args: {bad}}}")
 
 
 def test_the_builtin_captioners_are_cnet_and_v2c_at_the_scale_asked(four_blocks):
@@ -335,3 +360,10 @@ def test_the_builtin_captioners_are_cnet_and_v2c_at_the_scale_asked(four_blocks)
     assert cnet.captioner.net.config.use_vdm and not v2c.captioner.net.config.use_vdm
     assert cnet.captioner.masker.scale == pytest.approx(scale)
     assert v2c.captioner.masker.scale == pytest.approx(dataset_scale())
+
+
+def test_the_scenario_s_builtin_tags_are_the_blocks_builtins():
+    from v2c_drake.scenario import BUILTIN_TAGS, GNetGrasps
+
+    assert {n for n, tag in BUILTIN_TAGS.items() if tag is GNetGrasps} == set(blocks.GRASP_BUILTINS)
+    assert {n for n, tag in BUILTIN_TAGS.items() if tag is not GNetGrasps} == set(blocks.CAPTION_BUILTINS)

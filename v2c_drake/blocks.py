@@ -1,9 +1,9 @@
 """Perception blocks by import path: a scenario's ``!PythonGrasps`` and ``!PythonCaption``.
 
 A scenario names a factory, ``factory: "my_pkg.module:make"`` (a module importable from
-``sys.path`` and a callable in it) or a built-in's short name, and ``args`` (YAML scalars or lists
-of numbers: ``scenario.FactoryArg``) that it is called with, ``make(**args)``, when the diagram is
-built (``apps.diagrams``), before the simulation. What it returns is a block:
+``sys.path`` and a callable in it), and ``args`` (any YAML mapping, as plain Python) that it is
+called with, ``make(**args)``, when the diagram is built (``apps.diagrams``), before the
+simulation. What it returns is a block:
 
 - a grasp detector (``GraspBlock``) has ``input`` ("rgbd" or "rgb") and ``detect(rgb, depth,
   camera) -> list[Grasp]``: ``rgb`` the robot camera's HxWx3 uint8 image, ``depth`` its HxW
@@ -14,9 +14,11 @@ built (``apps.diagrams``), before the simulation. What it returns is a block:
   frames sampled at the clip's rate, a list of read-only HxWx3 uint8 arrays; the sentence is what
   the command interpreter is given.
 
-The built-in learned blocks are registered the same way: ``gnet`` (``GRASP_BUILTINS``) and
-``cnet``, ``v2c`` (``CAPTION_BUILTINS``) are factories of this module, so ``factory: gnet`` and
-``factory: "v2c_drake.blocks:gnet"`` name the same one.
+The built-in learned blocks are factories of this module too, ``gnet`` (``GRASP_BUILTINS``) and
+``cnet``, ``v2c`` (``CAPTION_BUILTINS``), for code of one's own to build on; a scenario naming
+one (``factory: gnet`` or ``"v2c_drake.blocks:gnet"``) gets the tag it is sugar for
+(``scenario.BUILTIN_TAGS``: ``!GNetGrasps``, ``!CNetCaption``, ``!V2CCaption``), one block on one
+device, its mask scale the scenario's cameras'.
 
 The competing grasp detectors, which name no objects, are factories too (``DETECTOR_BUILTINS``:
 ``grconvnet``, ``multimodal``, ``hybrid``, ``multiobject``, each called with ``weights``), built by

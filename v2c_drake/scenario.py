@@ -148,32 +148,33 @@ class V2CCaption:
     device: str = "cpu"
 
 
-# A factory argument (``args`` of the Python blocks): a YAML scalar (str, bool, int, float, null)
-# or a list of numbers, nested or not (a float numpy array). yaml_load_typed reads any non-scalar
-# as the Union's first type, so a map, or a list holding strings, is refused as malformed rather
-# than misread (as a list of strings, a map would silently become the list of its keys).
-FactoryArg = typing.Union[np.ndarray, str, bool, int, float, None]
-
-
 @dataclasses.dataclass
 class PythonGrasps:
-    """Your own grasp detector: ``factory`` "module:name" (imported from ``sys.path``) or a
-    built-in ("gnet"), called as ``factory(**args)``; it returns an object with ``input``
-    ("rgbd" or "rgb") and ``detect(rgb, depth, camera) -> list[Grasp]``. It is imported, called and
-    its result checked when the diagram is built, before the simulation (v2c_drake.blocks)."""
+    """Your own grasp detector: ``factory`` "module:name" (imported from ``sys.path``), called
+    as ``factory(**args)`` (``args``: any YAML mapping, nested mappings and lists included, as
+    plain Python); it returns an object with ``input`` ("rgbd" or "rgb") and ``detect(rgb,
+    depth, camera) -> list[Grasp]``. It is imported, called and its result checked when the
+    diagram is built, before the simulation (v2c_drake.blocks). ``factory: gnet`` (or
+    "v2c_drake.blocks:gnet") is ``!GNetGrasps`` with ``args`` as its fields (``BUILTIN_TAGS``)."""
 
     factory: str = ""
-    args: dict[str, FactoryArg] = dataclasses.field(default_factory=dict)
+    args: dict[str, object] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
 class PythonCaption:
-    """Your own captioner: ``factory`` "module:name" or a built-in ("cnet", "v2c"), called as
-    ``factory(**args)`` when the diagram is built; it returns an object with ``caption(frames)
-    -> str`` (frames: a list of HxWx3 uint8 images; see v2c_drake.blocks)."""
+    """Your own captioner: ``factory`` "module:name", called as ``factory(**args)`` (as
+    ``PythonGrasps``'s) when the diagram is built; it returns an object with ``caption(frames)
+    -> str`` (frames: a list of HxWx3 uint8 images; see v2c_drake.blocks). ``factory: cnet`` or
+    ``v2c`` is ``!CNetCaption`` or ``!V2CCaption`` with ``args`` as its fields."""
 
     factory: str = ""
-    args: dict[str, FactoryArg] = dataclasses.field(default_factory=dict)
+    args: dict[str, object] = dataclasses.field(default_factory=dict)
+
+
+# The built-in learned blocks' factories (``blocks.GRASP_BUILTINS``, ``blocks.CAPTION_BUILTINS``)
+# and the tags they are sugar for: a scenario naming one gets the tag's block, on its device.
+BUILTIN_TAGS = {"gnet": GNetGrasps, "cnet": CNetCaption, "v2c": V2CCaption}
 
 
 GraspDetector = typing.Union[OracleGrasps, GNetGrasps, PythonGrasps, DetectorGrasps]
@@ -247,12 +248,17 @@ def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
     """Like load_scenario, for YAML held in a string (tests, generated scenarios)."""
     if not text.strip():
         raise InputError(f"{source}: the scenario is empty; a scenario is YAML (see scenarios/)")
+    text, block_args = _without_block_args(text, source)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (yaml.YAMLError, RuntimeError, ValueError, TypeError, AssertionError) as error:
         where = _misfit(text)  # Drake's message names no field: find the one at fault
         message = where or " ".join(str(error).split()) or type(error).__name__
         raise InputError(f"{source}: malformed scenario: {message}") from None
+    for field, args in block_args.items():
+        getattr(scenario, field).args = args
+    scenario.grasp_detector = _builtin_as_tag(scenario.grasp_detector, "grasp_detector", source)
+    scenario.captioner = _builtin_as_tag(scenario.captioner, "captioner", source)
     check_scenario(scenario, source=source)
     return shifted_scenario(scenario, scenario.shifts) if scenario.shifts else scenario
 
@@ -277,6 +283,79 @@ def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> 
 
 
 _AnyTagLoader.add_multi_constructor("!", _construct_tagged)
+
+
+class _TagDumper(yaml.SafeDumper):
+    """Writes what ``_AnyTagLoader`` read back as YAML, tags and all."""
+
+
+def _represent_tagged(dumper: yaml.SafeDumper, tagged: _Tagged) -> yaml.Node:
+    if isinstance(tagged.value, dict):
+        return dumper.represent_mapping(f"!{tagged.tag}", tagged.value)
+    if isinstance(tagged.value, list):
+        return dumper.represent_sequence(f"!{tagged.tag}", tagged.value)
+    return dumper.represent_scalar(f"!{tagged.tag}", tagged.value)
+
+
+_TagDumper.add_representer(_Tagged, _represent_tagged)
+
+
+def _without_block_args(text: str, source: str) -> tuple[str, dict[str, dict]]:
+    """The scenario YAML ``text`` without the ``args`` of its Python blocks (which Drake's typed
+    loader cannot read: any YAML may be there), and those args by field ("grasp_detector",
+    "captioner"): plain Python (dicts, lists, scalars). InputError when args is not a mapping
+    of names, or holds a YAML tag."""
+    try:
+        data = yaml.load(text, Loader=_AnyTagLoader)
+    except yaml.YAMLError:
+        return text, {}  # Drake's loader says what is wrong
+    found = {}
+    for field, tag in (("grasp_detector", "PythonGrasps"), ("captioner", "PythonCaption")):
+        block = data.get(field) if isinstance(data, dict) else None
+        if not (isinstance(block, _Tagged) and block.tag == tag and isinstance(block.value, dict)
+                and "args" in block.value):
+            continue
+        args = block.value.pop("args")
+        if args is None:
+            args = {}
+        if not (isinstance(args, dict) and all(isinstance(key, str) for key in args)):
+            raise InputError(f"{source}: {field}.args: expected a mapping of argument names to "
+                             f"values, got {_short(args)}")
+        if _holds_tag(args):
+            raise InputError(f"{source}: {field}.args: holds a YAML tag (!...); args are plain "
+                             f"YAML: mappings, lists and scalars")
+        found[field] = args
+    return (yaml.dump(data, Dumper=_TagDumper, sort_keys=False) if found else text), found
+
+
+def _holds_tag(value) -> bool:
+    if isinstance(value, _Tagged):
+        return True
+    if isinstance(value, dict):
+        return any(_holds_tag(v) for v in value.values())
+    if isinstance(value, list):
+        return any(_holds_tag(v) for v in value)
+    return False
+
+
+def _builtin_as_tag(config, field: str, source: str):
+    """``config``, or, for a Python block whose factory is a built-in learned block
+    (``BUILTIN_TAGS``: "gnet" or "v2c_drake.blocks:gnet", ...), the tag it is sugar for with
+    ``args`` as its fields: InputError for an argument that is not one of them."""
+    if not isinstance(config, (PythonGrasps, PythonCaption)):
+        return config
+    name = config.factory.removeprefix("v2c_drake.blocks:")
+    tag = BUILTIN_TAGS.get(name)
+    if tag is None or (tag is GNetGrasps) != isinstance(config, PythonGrasps):
+        return config
+    fields = [f.name for f in dataclasses.fields(tag)]
+    for key, value in config.args.items():
+        if key not in fields:
+            raise InputError(f"{source}: {field}.args.{key}: the built-in {name!r} is !{tag.__name__}, "
+                             f"whose fields are {', '.join(fields)}")
+        if not isinstance(value, str):
+            raise InputError(f"{source}: {field}.args.{key}: expected a string, got {_short(value)}")
+    return tag(**config.args)
 
 
 def _misfit(text: str) -> str | None:
