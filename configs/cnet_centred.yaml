@@ -11,7 +11,6 @@ model: {frame_feature_dim: 512, vdm_feature_dim: 1024, use_vdm: true, hidden: 51
         centre_frames: true}
 encoder: models/weights/frame_encoder.pt  # frame features (configs/frame_encoder.yaml makes it)
 masker: gnet  # VDM views cut with GNet-RGB's masks (models/weights/gnet_rgb.pt)
-# (the shipped CNet was trained on an earlier GNet-RGB's masks: docs/results.md)
 epochs: 20
 batch_size: 32
 optimizer: {name: adam, lr: 2.0e-3, weight_decay: 0.01}  # AdamW

@@ -9,7 +9,6 @@ data: v2c data demos --out data/demos --clips 4000 --seed 0; v2c data demos --ou
 
 model: {input_size: 80, widths: [8, 16, 32, 64], feature_dim: 512, num_classes: 56}
 masker: gnet  # VDM views cut with GNet-RGB's masks (models/weights/gnet_rgb.pt)
-# (the shipped encoder was trained on an earlier GNet-RGB's masks: docs/results.md)
 frames_per_clip: 3
 epochs: 8
 batch_size: 32

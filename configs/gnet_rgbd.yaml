@@ -3,6 +3,11 @@
 # runs it again; a flag on the command line overrides the value here. These values are also the
 # defaults of `v2c train gnet` (gnet.train.GNetRecipe).
 
+# The shipped weights were trained by this recipe on depth images whose holes were read as
+# height 0, before `preprocess` filled them from the surfaces around them (as it now does in
+# training and at run time alike): run again, the recipe trains on filled depth and makes a
+# network like the shipped one, not the same weights (docs/results.md#gnet).
+
 # The data set it assumes: trained on its train split, validated on its val split; the test
 # split is read only by the evaluations.
 data: v2c data gnet --out data/gnet --images 5160 --seed 0

@@ -6,6 +6,11 @@
 # Trained from scratch: random weights, as every detector here (no ImageNet weights can be had
 # here; GR-ConvNet itself has none to start from). Slim: C = 16 (the paper's 32) so that it trains
 # on 2 CPU cores, at GNet's 180 x 240 resolution.
+#
+# The shipped weights were trained by this recipe on depth images whose holes were read as
+# height 0, before `preprocess` filled them from the surfaces around them (as it now does in
+# training and at run time alike): run again, the recipe trains on filled depth and makes a
+# network like the shipped one, not the same weights (docs/results.md#gnet).
 
 # The data set it assumes: GNet's (train split; each image's visible objects' ground-truth
 # rectangles, their centre thirds as the quality, angle and width maps).

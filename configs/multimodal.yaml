@@ -7,6 +7,11 @@
 # cannot be had here, so both start from random ones. Slim (1.28 M parameters; ResNet-50's
 # widths would be 49.4 M) so that it trains on 2 CPU cores; AdamW, our choice for random
 # weights, not the paper's optimiser.
+#
+# The shipped weights were trained by this recipe on depth images whose holes were read as
+# height 0, before `preprocess` filled them from the surfaces around them (as it now does in
+# training and at run time alike): run again, the recipe trains on filled depth and makes a
+# network like the shipped one, not the same weights (docs/results.md#gnet).
 
 # The data set it assumes: GNet's (train split; one crop around each visible object's true
 # instance mask, its ground-truth rectangle the target).

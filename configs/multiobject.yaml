@@ -7,6 +7,11 @@
 # here, so it starts from random ones. Slim (ResNet-50's widths and depths: MULTIOBJECT_PAPER)
 # so that it trains on 2 CPU cores; AdamW with the gradient clipped, our choice for a two-stage
 # detector from random weights, not the paper's SGD.
+#
+# The shipped weights were trained by this recipe on depth images whose holes were read as
+# height 0, before `preprocess` filled them from the surfaces around them (as it now does in
+# training and at run time alike): run again, the recipe trains on filled depth and makes a
+# network like the shipped one, not the same weights (docs/results.md#gnet).
 
 # The data set it assumes: GNet's (train split, R, G and the height map; each image's visible
 # objects' ground-truth rectangles as the proposals' and the second stage's targets).

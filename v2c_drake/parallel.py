@@ -84,10 +84,11 @@ def worker_shards(shard: tuple[int, int], workers: int) -> list[tuple[int, int]]
     return [(i + n * w, n * workers) for w in range(workers)]
 
 
-def contiguous_parts(indices: list[int], parts: int) -> list[list[int]]:
-    """``indices`` (ascending) cut into at most ``parts`` non-empty runs of consecutive entries,
-    their lengths differing by at most one. A GNet data worker given a run builds each batch's
-    scene once; a batch cut between two runs is built by both."""
+def contiguous_parts(indices, parts: int) -> list:
+    """``indices`` (ascending; a list or an array) cut into at most ``parts`` non-empty runs of
+    consecutive entries (slices of it), their lengths differing by at most one. A GNet data
+    worker given a run builds each batch's scene once; a batch cut between two runs is built by
+    both."""
     size, extra = divmod(len(indices), parts)
     runs, start = [], 0
     for k in range(parts):

@@ -17,7 +17,7 @@ A step whose output exists is skipped, and the training commands resume from the
 so running the same command again after an interruption goes on where it stopped. ``--quick``
 runs every step at a tiny size (24 images, 24 clips, one epoch, 12 grasp trials, 2 tasks, the
 shift suite on two shifts at a few items each): a test of the pipeline, not of the figures, in
-about 15 minutes on 2 cores (916 s from a fresh clone, with other jobs on the cores).
+about 5 minutes on 2 cores.
 
 Every step uses the networks this run trains: the caption models' VDM masks come from its
 GNet-RGB, the imitation and shift steps run its GNet-RGBD, frame encoder, CNet and V2C.

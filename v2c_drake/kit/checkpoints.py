@@ -113,7 +113,7 @@ def restore(ckpt: dict, model: torch.nn.Module, optimizer: torch.optim.Optimizer
 
 
 @dataclass
-class Run:
+class TrainingState:
     """A training run's state as ``start_run`` makes it: the network (on its process's device),
     its optimiser and loss scaler, the run's generator, the epochs done and their history."""
 
@@ -126,7 +126,7 @@ class Run:
 
 
 def start_run(ckpt_path: pathlib.Path, settings: dict, seed: int, build: Callable[[], torch.nn.Module],
-              optimizer: OptimizerConfig, proc: Process) -> Run:
+              optimizer: OptimizerConfig, proc: Process) -> TrainingState:
     """A one-stage run, fresh or resumed: every random state seeded with ``seed`` before
     ``build()`` makes the network (``proc.prepare`` puts it on the device), its optimiser and
     loss scaler; then, when ``ckpt_path`` holds a checkpoint of these ``settings``
@@ -134,7 +134,8 @@ def start_run(ckpt_path: pathlib.Path, settings: dict, seed: int, build: Callabl
     ckpt = load_checkpoint(ckpt_path, settings)
     generator = seed_everything(seed)
     model = proc.prepare(build())
-    run = Run(model, make_optimizer(model.parameters(), optimizer), proc.grad_scaler(), generator, 0, [])
+    run = TrainingState(model, make_optimizer(model.parameters(), optimizer), proc.grad_scaler(), generator,
+                        0, [])
     if ckpt is not None:
         restore(ckpt, run.model, run.optimizer, generator, run.scaler)
         run.epoch, run.history = ckpt["epoch"], ckpt["history"]

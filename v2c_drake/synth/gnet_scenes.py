@@ -496,7 +496,8 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     out = pathlib.Path(out)
     check_same_shifts(out, shifts)
     todo = range(shard[0], images, shard[1])
-    pending = [i for i in todo if not is_complete(out, i)]
+    # the images still to render, as one int64 array: 8 bytes an image, not a Python list's ~36
+    pending = np.fromiter((i for i in todo if not is_complete(out, i)), np.int64, count=-1)
     parts = contiguous_parts(pending, workers)
     if len(parts) > 1:
         run_workers(render_images, [{"indices": part} for part in parts], out=out, seed=seed,
@@ -506,11 +507,12 @@ def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard:
     return len(pending), len(todo) - len(pending)
 
 
-def render_images(out: pathlib.Path, indices: list[int], seed: int, batch_size: int = BATCH_SIZE,
+def render_images(out: pathlib.Path, indices: np.ndarray, seed: int, batch_size: int = BATCH_SIZE,
                   progress: bool = True, shifts: tuple[str, ...] = ()) -> None:
-    """Renders and writes images ``indices`` (ascending), building each batch's scene once."""
+    """Renders and writes images ``indices`` (ascending integers), building each batch's scene
+    once."""
     batch, current = None, None
-    for i in progress_bar(indices, unit="img", desc="gnet data", disable=not progress):
+    for i in map(int, progress_bar(indices, unit="img", desc="gnet data", disable=not progress)):
         if i // batch_size != current:
             current = i // batch_size
             batch = SceneBatch(batch_rng(seed, current), shifted=shift_streams(seed, shifts, 0, current))
