@@ -12,7 +12,7 @@ from v2c_drake.detectors.loss_terms import combine, parts
 from v2c_drake.detectors.grconvnet import (GRCONVNET_PAPER, HEIGHT_FRACTION, MAPS, GRConvNet,
                                            GRConvNetConfig, GRConvNetDataset, decode_grasps,
                                            grasp_maps, network_input)
-from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners, rectangle_iou
+from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners, rectangle_iou, visible_objects
 from v2c_drake.synth.gnet_scenes import generate_dataset
 
 torch.set_num_threads(1)
@@ -184,7 +184,7 @@ def test_dataset_items_are_inputs_and_targets_of_the_visible_objects(gnet_data):
     assert set(quality.unique().tolist()) == {0.0, 1.0}
     assert 0 < targets[3][quality == 1].min() and targets[3].max() <= 1
     # every grasp decoded from the targets lies on an object (a fruit on a plate may merge with it)
-    truth = [Grasp.from_dict(o["grasp"]) for o in ex.visible_objects()]
+    truth = [Grasp.from_dict(o["grasp"]) for o in visible_objects(ex)]
     found = decode_grasps(targets, (360, 480), data.config)
     assert found and len(found) <= len(truth)
     for f in found:

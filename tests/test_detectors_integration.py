@@ -25,7 +25,7 @@ from v2c_drake.detectors import train as detector_train
 from v2c_drake.detectors.localisation import centre_on_mask, instance_objects, localise, localised_grasps
 from v2c_drake.detectors.multimodal import Crop, MultiModalConfig, MultiModalGrasp
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.grasp import Grasp
+from v2c_drake.gnet.grasp import Grasp, visible_objects
 from v2c_drake.gnet.model import GNet
 from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
@@ -282,7 +282,7 @@ def test_the_ground_truth_as_a_detector_finds_every_object_it_is_centred_on(data
     and an apple on a blue plate here: the container's rectangle is centred on the fruit)."""
     from v2c_drake.apps.detector_eval import example_objects
 
-    truth = lambda ex: localised_grasps(Fixed([Grasp.from_dict(o["grasp"]) for o in ex.visible_objects()]),
+    truth = lambda ex: localised_grasps(Fixed([Grasp.from_dict(o["grasp"]) for o in visible_objects(ex)]),
                                         ex.rgb, ex.depth, example_objects(ex))
     report = evaluate("grconvnet", truth, data, "all", progress=False)
     missed = {c: r["objects"] - r["found"] for c, r in report["per_category"].items() if r["objects"] > r["found"]}

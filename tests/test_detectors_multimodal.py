@@ -11,7 +11,7 @@ from v2c_drake.data.gnet_dataset import Example
 from v2c_drake.detectors.loss_terms import combine, parts
 from v2c_drake.detectors.multimodal import (MULTIMODAL_PAPER, TARGETS, Crop, MultiModalConfig,
                                             MultiModalDataset, MultiModalGrasp, crop_input)
-from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners, rectangle_iou
+from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners, rectangle_iou, visible_objects
 from v2c_drake.synth.gnet_scenes import generate_dataset
 
 torch.set_num_threads(1)
@@ -171,7 +171,7 @@ def gnet_data(tmp_path_factory):
 def test_dataset_has_one_item_per_visible_object(gnet_data):
     data = MultiModalDataset(gnet_data, split="all")
     examples = [Example(gnet_data, i) for i in (0, 1)]
-    objects = [(k, o) for k, ex in enumerate(examples) for o in ex.visible_objects()]
+    objects = [(k, o) for k, ex in enumerate(examples) for o in visible_objects(ex)]
     assert len(data) == len(objects) > 2
     for i in (0, len(data) - 1):
         crops, target = data[i]

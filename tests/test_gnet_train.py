@@ -17,6 +17,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.gnet import augment
 from v2c_drake.gnet import train as gnet_train
 from v2c_drake.gnet.classifier import ClassifierConfig
+from v2c_drake.gnet.grasp import visible_objects
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
 from v2c_drake.gnet.train import GNetRecipe, GNetTrainConfig, Run, Stage, kept_crops, override, stage_weights, train
@@ -285,7 +286,7 @@ def test_cluster_crops_hold_every_visible_object(runs, data):
 
     model = GNet.load(runs[0] / "full.pt")
     crops, labels = cluster_crops(model, data, "all", progress=False)
-    truth = [o["category"] for i in dataset_indices(data, "all") for o in Example(data, i).visible_objects()]
+    truth = [o["category"] for i in dataset_indices(data, "all") for o in visible_objects(Example(data, i))]
     assert crops.dtype == torch.uint8 and crops.shape[1:] == (3, 32, 32) and len(crops) == len(labels)
     assert len(labels) >= len(truth)  # the ground-truth crops, and the clusters that match one
     names = [CATEGORY_NAMES[k] for k in labels.tolist()]

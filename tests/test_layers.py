@@ -28,7 +28,7 @@ def test_import_contracts_are_kept():
 
 def test_every_module_is_in_a_layer():
     contracts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
-    (layers,) = [c["layers"] for c in contracts if c["type"] == "layers" and "containers" not in c]
+    (layers,) = [c["layers"] for c in contracts if c["name"] == "apps -> systems -> algorithms"]
     listed = {name.strip() for layer in layers for name in layer.replace("|", ":").split(":")}
     modules = {f"v2c_drake.{p.stem}" for p in ALGORITHMS.glob("*.py") if p.name != "__init__.py"}
     packages = {f"v2c_drake.{p.parent.name}" for p in ALGORITHMS.glob("*/__init__.py")}
@@ -62,3 +62,11 @@ def test_every_module_of_the_kit_is_in_its_order():
     (layers,) = [c["layers"] for c in contracts if c.get("containers") == ["v2c_drake.kit"]]
     listed = {name.strip() for layer in layers for name in layer.replace("|", ":").split(":")}
     assert {p.stem for p in (ALGORITHMS / "kit").glob("*.py") if p.name != "__init__.py"} == listed
+
+
+def test_every_algorithm_package_is_in_the_packages_order():
+    contracts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    (layers,) = [c["layers"] for c in contracts if c["name"].startswith("the algorithm packages in their order")]
+    listed = {name.strip() for layer in layers for name in layer.replace("|", ":").split(":")}
+    packages = {f"v2c_drake.{p.parent.name}" for p in ALGORITHMS.glob("*/__init__.py")} - {"v2c_drake.apps"}
+    assert packages <= listed, sorted(packages - listed)

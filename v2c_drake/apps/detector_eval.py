@@ -32,7 +32,7 @@ from v2c_drake.apps.gnet_eval import _match as match_objects  # `v2c eval gnet`'
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.detectors import check_name, load_detector
 from v2c_drake.detectors.localisation import localised_grasps
-from v2c_drake.gnet.grasp import Grasp
+from v2c_drake.gnet.grasp import Grasp, visible_objects
 from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.labels import CATEGORY_NAMES
 from v2c_drake.progress import progress_bar
@@ -42,8 +42,8 @@ LOCALISATION = "oracle instance masks"
 
 def example_objects(ex: Example) -> list[tuple[str, np.ndarray]]:
     """(category, true instance mask) of each visible object of a data-set image (those the
-    metric counts, ``Example.visible_objects``)."""
-    return [(o["category"], ex.instances == o["instance"]) for o in ex.visible_objects()]
+    metric counts, ``gnet.grasp.visible_objects``)."""
+    return [(o["category"], ex.instances == o["instance"]) for o in visible_objects(ex)]
 
 
 def detector_for(name: str, weights: str | pathlib.Path | None = None,
@@ -82,7 +82,7 @@ def evaluate(name: str, detect: Callable[[Example], list[Grasp]], data: str | pa
         start = time.perf_counter()
         grasps = detect(ex)
         times.append(time.perf_counter() - start)
-        objects = ex.visible_objects()
+        objects = visible_objects(ex)
         matched = match_objects(grasps, objects, symmetric=True)
         strict = match_objects(grasps, objects, symmetric=False)
         predictions += len(grasps)

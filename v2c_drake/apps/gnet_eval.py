@@ -32,7 +32,7 @@ import pathlib
 from collections import Counter
 
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
-from v2c_drake.gnet.grasp import Grasp, rectangle_iou, rectangle_matches
+from v2c_drake.gnet.grasp import Grasp, rectangle_iou, rectangle_matches, visible_objects
 from v2c_drake.gnet.model import GNet
 from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.labels import CATEGORY_NAMES
@@ -89,7 +89,7 @@ def evaluate(model: GNet, data: str | pathlib.Path, split: str = "test", progres
         truth_mask = ex.classes > 0
         inter += int((det.object_mask & truth_mask).sum())
         union += int((det.object_mask | truth_mask).sum())
-        objects = ex.visible_objects()
+        objects = visible_objects(ex)
         matched = _match(det.grasps, objects, symmetric=True)
         strict = _match(det.grasps, objects, symmetric=False)
         predictions += len(det.grasps)

@@ -1,5 +1,5 @@
-"""The GNet data set on disk: written by `v2c data gnet`, read by ``Example`` (the training
-batches are made by ``gnet.train.GNetDataset``).
+"""The GNet data set on disk: written by `v2c data gnet` (``synth.gnet_scenes.write_example``),
+read by ``Example`` (the training batches are made by ``gnet.train.GNetDataset``).
 
 Layout: one directory, five files per image ``NNNNNN`` (the image index, 6 digits):
 
@@ -40,10 +40,6 @@ import numpy as np
 
 from v2c_drake.data.splits import GNET_STREAM, SPLIT_NAMES, split_of
 from v2c_drake.errors import InputError
-from v2c_drake.gnet.colour_mask import mask_box
-from v2c_drake.gnet.grasp import scaled_min_cluster_pixels
-from v2c_drake.io import atomic_path, write_text_atomic
-from v2c_drake.labels import category
 
 SPLITS = (*SPLIT_NAMES, "all")
 
@@ -63,53 +59,6 @@ def is_complete(root: pathlib.Path, index: int) -> bool:
     return stem(root, index).with_suffix(".json").is_file()
 
 
-# zlib level 1 with run-length matching and every row filtered by its difference to the row
-# above: the four files of an image take 9.6 ms to encode and 331 KB (on 20 of the set's images),
-# against 16.9 ms and 320 KB when libpng tries every filter on every row, its default
-PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE,
-               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
-
-
-def _write_png(path: pathlib.Path, image: np.ndarray) -> None:
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), image, PNG_OPTIONS):
-            raise OSError(f"could not write {path}")
-
-
-def write_example(root: pathlib.Path, index: int, seed: int, image, shifts: tuple[str, ...] = ()) -> None:
-    """Writes one ``synth.gnet_scenes.RenderedImage`` as image ``index`` (see the module doc),
-    rendered with the held-out ``shifts`` (``v2c_drake.shifts``; recorded when not empty)."""
-    s = stem(root, index)
-    _write_png(s.with_name(s.name + "_rgb.png"), cv2.cvtColor(image.rgb, cv2.COLOR_RGB2BGR))
-    depth_mm = np.clip(np.round(image.depth * 1000.0), 0, 65535).astype(np.uint16)
-    _write_png(s.with_name(s.name + "_depth.png"), depth_mm)
-    _write_png(s.with_name(s.name + "_class.png"), image.classes.astype(np.uint8))
-    _write_png(s.with_name(s.name + "_instance.png"), image.instances.astype(np.uint16))
-    counts = np.bincount(image.instances.ravel(), minlength=len(image.objects) + 1)
-    objects = []
-    for p in image.objects:
-        pixels = int(counts[p.instance])
-        grasp = image.grasps.get(p.instance)
-        objects.append({
-            "category": p.category, "class_index": category(p.category).class_index,
-            "instance": p.instance, "xyz": [float(v) for v in p.xyz], "yaw": float(p.yaw),
-            "scale": float(p.scale), "resting_on": p.resting_on, "pixels": pixels,
-            "box": list(mask_box(image.instances == p.instance)) if pixels else None,
-            "grasp": grasp.to_dict() if grasp is not None else None,
-        })
-    intr = image.intrinsics
-    record = {
-        "index": index, "seed": seed, "split": image_split(seed, index),
-        "width": intr["width"], "height": intr["height"],
-        "camera": {"X_WC": image.X_WC.GetAsMatrix4().tolist(),
-                   **{k: float(intr[k]) for k in ("fx", "fy", "cx", "cy")}},
-        "objects": objects,
-    }
-    if shifts:
-        record["shifts"] = list(shifts)
-    write_text_atomic(s.with_suffix(".json"), json.dumps(record, indent=1) + "\n")
-
-
 class Example:
     """One image read back: rgb HxWx3 uint8, depth HxW float32 metres (0 = hole), classes HxW
     uint8, instances HxW uint16, record (the JSON dict)."""
@@ -122,11 +71,9 @@ class Example:
         self.classes = _read(s.with_name(s.name + "_class.png"), cv2.IMREAD_UNCHANGED)
         self.instances = _read(s.with_name(s.name + "_instance.png"), cv2.IMREAD_UNCHANGED)
 
-    def visible_objects(self, min_pixels: int | None = None) -> list[dict]:
-        """The objects with at least ``min_pixels`` visible pixels (default: the grasp generator's
-        noise threshold at this image size, so exactly the objects GNet can report)."""
-        if min_pixels is None:
-            min_pixels = scaled_min_cluster_pixels(*self.rgb.shape[:2])
+    def objects_with(self, min_pixels: int) -> list[dict]:
+        """The objects with a ground-truth grasp and at least ``min_pixels`` visible pixels
+        (``gnet.grasp.visible_objects``: the grasp generator's noise threshold)."""
         return [o for o in self.record["objects"] if o["grasp"] is not None and o["pixels"] >= min_pixels]
 
 # The keys every image record has, and every object of it (see the module docstring).

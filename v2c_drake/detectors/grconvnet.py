@@ -65,7 +65,7 @@ import torch.nn.functional as F
 from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.detectors.layers import conv_bn_relu
 from v2c_drake.detectors.loss_terms import LossTerm
-from v2c_drake.gnet.grasp import Grasp, wrap_half_pi
+from v2c_drake.gnet.grasp import Grasp, visible_objects, wrap_half_pi
 from v2c_drake.gnet.model import preprocess
 from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.kit.weights import load_weights, save_weights
@@ -289,7 +289,7 @@ def decode_grasps(
 class GRConvNetDataset(torch.utils.data.Dataset):
     """GR-ConvNet's training examples from a GNet data set (``v2c data gnet``): item i is
     (input (4, h, w), targets (4, h, w)) for image i of ``split``, the targets those of the
-    ground-truth grasps of its visible objects (``Example.visible_objects``); torch's default
+    ground-truth grasps of its visible objects (``gnet.grasp.visible_objects``); torch's default
     collate stacks them into the two arguments of ``GRConvNet.loss``."""
 
     def __init__(self, root: str | pathlib.Path, config: GRConvNetConfig = GRConvNetConfig(), split: str = "train"):
@@ -302,5 +302,5 @@ class GRConvNetDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
         ex = Example(self.root, self.indices[i])
-        grasps = [Grasp.from_dict(o["grasp"]) for o in ex.visible_objects()]
+        grasps = [Grasp.from_dict(o["grasp"]) for o in visible_objects(ex)]
         return network_input(ex.rgb, ex.depth, self.config), grasp_maps(grasps, ex.rgb.shape[:2], self.config)

@@ -55,7 +55,7 @@ from v2c_drake.data.gnet_dataset import Example, dataset_indices, read_record, s
 from v2c_drake.detectors.layers import EXPANSION, Bottleneck
 from v2c_drake.detectors.loss_terms import LossTerm
 from v2c_drake.gnet.colour_mask import mask_box
-from v2c_drake.gnet.grasp import Grasp, scaled_min_cluster_pixels, wrap_half_pi
+from v2c_drake.gnet.grasp import Grasp, scaled_min_cluster_pixels, visible_objects, wrap_half_pi
 from v2c_drake.gnet.model import preprocess
 from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.kit.weights import load_weights, save_weights
@@ -232,7 +232,7 @@ def crop_input(rgb: np.ndarray, depth: np.ndarray, crop: Crop, size: int) -> tor
 
 class MultiModalDataset(torch.utils.data.Dataset):
     """Multi-Modal Grasp's training examples from a GNet data set (``v2c data gnet``): one item
-    per visible object (``Example.visible_objects``) of each image of ``split``, (input
+    per visible object (``gnet.grasp.visible_objects``) of each image of ``split``, (input
     (4, S, S), target (6,)): the crop around the object's instance mask and its ground-truth
     grasp encoded in it; torch's default collate stacks them into ``MultiModalGrasp.loss``'s
     arguments."""
@@ -253,6 +253,6 @@ class MultiModalDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
         index, instance = self.items[i]
         ex = Example(self.root, index)
-        (obj,) = [o for o in ex.visible_objects() if o["instance"] == instance]
+        (obj,) = [o for o in visible_objects(ex) if o["instance"] == instance]
         crop = Crop.around(ex.instances == instance, self.config)
         return crop_input(ex.rgb, ex.depth, crop, self.config.crop_size), crop.encode(Grasp.from_dict(obj["grasp"]))

@@ -56,7 +56,7 @@ import torch.nn.functional as F
 from v2c_drake.detectors import anchors as A
 from v2c_drake.detectors.layers import EXPANSION, Bottleneck
 from v2c_drake.detectors.loss_terms import LossTerm
-from v2c_drake.gnet.grasp import Grasp
+from v2c_drake.gnet.grasp import Grasp, visible_objects
 from v2c_drake.gnet.model import preprocess
 from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.kit.weights import load_weights, save_weights
@@ -196,7 +196,7 @@ def training_pair(example: Example, config: MultiObjectConfig) -> tuple[torch.Te
     arguments."""
     image_size = example.rgb.shape[:2]
     size = input_size(config, image_size)
-    grasps = [Grasp.from_dict(o["grasp"]) for o in example.visible_objects()]
+    grasps = [Grasp.from_dict(o["grasp"]) for o in visible_objects(example)]
     rects = A.grasps_to_rects(grasps, A.image_scale(image_size, size))
     return rgd_input(example.rgb, example.depth, size), targets(rects, size, config)
 

@@ -9,7 +9,7 @@ trains by AdamW with a warm-up and a cosine (``kit.optim.Schedule``), our choice
 weights on two CPU cores (GNet needed Adam there too: ``gnet.train``), not the papers' SGD.
 
 The data: GNet's. The training split's images (the first ``train.images`` of the set, or all)
-and their visible objects' ground-truth rectangles (``Example.visible_objects``), each detector
+and their visible objects' ground-truth rectangles (``gnet.grasp.visible_objects``), each detector
 seeing them through its own targets: GR-ConvNet's maps (``grconvnet.GRConvNetDataset``),
 Multi-Modal Grasp's crops, one per visible object (``multimodal.MultiModalDataset``), and the
 anchor targets of Hybrid and Multi-Object Grasp (their ``training_pair``). No augmentation (as

@@ -105,6 +105,13 @@ def scaled_min_cluster_pixels(height: int, width: int) -> int:
     return max(1, round(PAPER_MIN_CLUSTER_PIXELS * height * width / (ph * pw)))
 
 
+def visible_objects(example) -> list[dict]:
+    """The objects of a data set image (``data.gnet_dataset.Example``) that GNet can report:
+    those with a ground-truth grasp and at least the noise threshold of visible pixels at the
+    image's size (``scaled_min_cluster_pixels``)."""
+    return example.objects_with(scaled_min_cluster_pixels(*example.rgb.shape[:2]))
+
+
 AXIS_AREA_TOLERANCE = 0.10  # for ovals, a rectangle along the principal axis within 10% of the minimum area wins
 OVAL_SOLIDITY = 0.95  # an oval is convex: its pixels fill at least this of their convex hull ...
 OVAL_FILL = 0.88  # ... and under this of their minimum-area rectangle (ellipses 0.8-0.85, boxes over 1)

@@ -71,6 +71,7 @@ from v2c_drake.data.gnet_dataset import Example, dataset_indices
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.augment import blur, blur_draws, colour_gains, relight, repaint, repaint_draws
 from v2c_drake.gnet.colour_mask import classifier_input
+from v2c_drake.gnet.grasp import visible_objects
 from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
 from v2c_drake.kit.checkpoints import checkpoint_path, load_checkpoint, restore, save_checkpoint
@@ -211,7 +212,7 @@ def stage_weights(out: str | pathlib.Path, stage: str) -> pathlib.Path:
 class GNetDataset(torch.utils.data.Dataset):
     """Training examples for ``JointLoss``: item i is a dict with "image" (C, h, w), "seg_target"
     (h, w), "crops" (n, 3, S, S) and "crop_labels" (n,), for the n visible objects (see
-    ``Example.visible_objects``); batch them with ``collate``. ``images``: only the set's first
+    ``gnet.grasp.visible_objects``); batch them with ``collate``. ``images``: only the set's first
     that many images (None: all).
 
     An item is held compactly (image float16, target and crops uint8: about 0.5 MB an image)
@@ -248,7 +249,7 @@ class GNetDataset(torch.utils.data.Dataset):
         ex = Example(self.root, self.indices[i])
         c = self.config
         size = c.classifier.input_size
-        objects = ex.visible_objects()
+        objects = visible_objects(ex)
         crops = [classifier_input(ex.rgb, ex.instances == o["instance"], size) for o in objects]
         return {
             "image": preprocess(ex.rgb, ex.depth, input=c.input, resolution=c.resolution),
@@ -504,7 +505,7 @@ def cluster_crops(model: GNet, data: str | pathlib.Path, split: str = "train", m
     for index in progress_bar(dataset_indices(root, split, images), desc="classifier crops", unit="img",
                               disable=not progress):
         ex = Example(root, index)
-        objects = {o["instance"]: o for o in ex.visible_objects()}
+        objects = {o["instance"]: o for o in visible_objects(ex)}
         with cpu_interface(model.segnet):
             _, clusters = model.segment(ex.rgb, ex.depth if model.config.input == "rgbd" else None)
         masks, names = [], []

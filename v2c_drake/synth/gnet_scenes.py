@@ -44,6 +44,7 @@ adds objects to the nominal arrangement up to 11-14, ``noise`` the depth and col
 
 from __future__ import annotations
 
+import json
 import math
 import pathlib
 import tempfile
@@ -60,8 +61,10 @@ from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.sensors import CameraConfig
 
 from v2c_drake import labels
-from v2c_drake.data.gnet_dataset import is_complete, write_example
+from v2c_drake.data.gnet_dataset import image_split, is_complete, stem
+from v2c_drake.gnet.colour_mask import mask_box
 from v2c_drake.gnet.grasp import Grasp, grasps_from_instance_image
+from v2c_drake.io import atomic_path, write_text_atomic
 from v2c_drake.parallel import contiguous_parts, default_workers, run_workers
 from v2c_drake.paths import DEFAULT_SCENARIO
 from v2c_drake.progress import progress_bar
@@ -478,6 +481,53 @@ def kinect_depth(depth: np.ndarray, rng: np.random.Generator,
 
 
 BATCH_SIZE = 50  # images per SceneBatch (one plant + renderer)
+
+
+# zlib level 1 with run-length matching and every row filtered by its difference to the row
+# above: the four files of an image take 9.6 ms to encode and 331 KB (on 20 of the set's images),
+# against 16.9 ms and 320 KB when libpng tries every filter on every row, its default
+PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE,
+               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_UP]
+
+
+def _write_png(path: pathlib.Path, image: np.ndarray) -> None:
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), image, PNG_OPTIONS):
+            raise OSError(f"could not write {path}")
+
+
+def write_example(root: pathlib.Path, index: int, seed: int, image, shifts: tuple[str, ...] = ()) -> None:
+    """Writes one ``RenderedImage`` as image ``index`` (the format of ``data.gnet_dataset``),
+    rendered with the held-out ``shifts`` (``v2c_drake.shifts``; recorded when not empty)."""
+    s = stem(root, index)
+    _write_png(s.with_name(s.name + "_rgb.png"), cv2.cvtColor(image.rgb, cv2.COLOR_RGB2BGR))
+    depth_mm = np.clip(np.round(image.depth * 1000.0), 0, 65535).astype(np.uint16)
+    _write_png(s.with_name(s.name + "_depth.png"), depth_mm)
+    _write_png(s.with_name(s.name + "_class.png"), image.classes.astype(np.uint8))
+    _write_png(s.with_name(s.name + "_instance.png"), image.instances.astype(np.uint16))
+    counts = np.bincount(image.instances.ravel(), minlength=len(image.objects) + 1)
+    objects = []
+    for p in image.objects:
+        pixels = int(counts[p.instance])
+        grasp = image.grasps.get(p.instance)
+        objects.append({
+            "category": p.category, "class_index": labels.category(p.category).class_index,
+            "instance": p.instance, "xyz": [float(v) for v in p.xyz], "yaw": float(p.yaw),
+            "scale": float(p.scale), "resting_on": p.resting_on, "pixels": pixels,
+            "box": list(mask_box(image.instances == p.instance)) if pixels else None,
+            "grasp": grasp.to_dict() if grasp is not None else None,
+        })
+    intr = image.intrinsics
+    record = {
+        "index": index, "seed": seed, "split": image_split(seed, index),
+        "width": intr["width"], "height": intr["height"],
+        "camera": {"X_WC": image.X_WC.GetAsMatrix4().tolist(),
+                   **{k: float(intr[k]) for k in ("fx", "fy", "cx", "cy")}},
+        "objects": objects,
+    }
+    if shifts:
+        record["shifts"] = list(shifts)
+    write_text_atomic(s.with_suffix(".json"), json.dumps(record, indent=1) + "\n")
 
 
 def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard: tuple[int, int] = (0, 1),
