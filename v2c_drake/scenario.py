@@ -31,7 +31,6 @@ from pydrake.visualization import VisualizationConfig
 
 from v2c_drake import labels
 from v2c_drake.commands import CommandError, parse
-from v2c_drake.detectors import DETECTORS
 from v2c_drake.devices import DEVICE_NAMES, is_device_name
 from v2c_drake.errors import InputError
 from v2c_drake.paths import MODELS_PACKAGE_XML, SHIPPED_WEIGHTS, resolve
@@ -111,7 +110,8 @@ class DetectorGrasps:
     is; empty: models/weights/<detector>.pt). Each object is located by its true mask in the
     robot camera's label image and the detector gives the grasp: Multi-Modal Grasp on the crop
     around it, the others their best-scored rectangle centred on it. ``device`` as
-    ``GNetGrasps.device``."""
+    ``GNetGrasps.device``. A name that is none of these is refused when the block is made
+    (``blocks.make_detector_block``; `v2c run` makes it before any work)."""
 
     detector: str = "grconvnet"
     weights: str = ""
@@ -493,9 +493,6 @@ def check_scenario(scenario: Scenario, source: str) -> None:
     if isinstance(scenario.grasp_detector, GNetGrasps) and scenario.grasp_detector.input not in ("rgbd", "rgb"):
         raise InputError(f"{source}: grasp_detector.input: {scenario.grasp_detector.input!r}; "
                          f"allowed: rgbd, rgb")
-    if isinstance(scenario.grasp_detector, DetectorGrasps) and scenario.grasp_detector.detector not in DETECTORS:
-        raise InputError(f"{source}: grasp_detector.detector: {scenario.grasp_detector.detector!r}; "
-                         f"allowed: {', '.join(DETECTORS)}")
     for field in ("grasp_detector", "captioner"):
         device = getattr(getattr(scenario, field), "device", "cpu")
         if not is_device_name(device):

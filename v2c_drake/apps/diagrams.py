@@ -83,7 +83,10 @@ def check_perception(scenario: Scenario, source: str) -> None:
     if isinstance(grasps, GNetGrasps):
         GNet.load(resolve(grasps.weights))
     elif isinstance(grasps, DetectorGrasps):
-        make_detector_block(grasps.detector, grasps.weights)
+        try:
+            make_detector_block(grasps.detector, grasps.weights)
+        except InputError as error:
+            raise InputError(f"{source}: {error}") from None
     if isinstance(captions, (CNetCaption, V2CCaption)):
         VideoCaptioner.load(resolve(captions.weights), resolve(captions.encoder),
                             masker_weights=resolve(captions.masker_weights))
