@@ -12,8 +12,8 @@ per batch of 50, split it into runs of consecutive images (``contiguous_parts``)
 The workers render with Mesa's llvmpipe in their own thread (``LP_NUM_THREADS=0`` unless the
 caller's environment sets it): one worker per core already keeps every core busy, and
 llvmpipe's raster threads on top only contend with the other workers. The pixels are the same
-(checked on a demonstration clip and six GNet images, byte for byte), and `v2c data demos` went
-from 1.84 to 1.97 clips/s with it.
+either way (a demonstration clip and six GNet images, byte for byte); `v2c data demos` renders
+1.97 clips/s so, 1.84 with llvmpipe's threads.
 
 Workers die with their parent: each asks the kernel for SIGTERM when the process that started it
 ends (``PR_SET_PDEATHSIG``), so a killed `v2c data ...` leaves no orphan rendering on. SIGTERM
