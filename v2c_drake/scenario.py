@@ -248,11 +248,18 @@ def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
     """Like load_scenario, for YAML held in a string (tests, generated scenarios)."""
     if not text.strip():
         raise InputError(f"{source}: the scenario is empty; a scenario is YAML (see scenarios/)")
-    text, block_args = _without_block_args(text, source)
+    try:
+        data = yaml.load(text, Loader=_AnyTagLoader)  # plain data, tags kept
+    except yaml.YAMLError:
+        data = None  # Drake's loader says what is wrong
+    block_args = _pop_block_args(data, source)
+    if block_args:
+        text = yaml.dump(data, Dumper=_TagDumper, sort_keys=False)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (yaml.YAMLError, RuntimeError, ValueError, TypeError, AssertionError) as error:
-        where = _misfit(text)  # Drake's message names no field: find the one at fault
+        # Drake's message names no field: find the one at fault
+        where = _fit(data, Scenario, "") if isinstance(data, dict) else None
         message = where or " ".join(str(error).split()) or type(error).__name__
         raise InputError(f"{source}: malformed scenario: {message}") from None
     for field, args in block_args.items():
@@ -271,7 +278,8 @@ class _Tagged(typing.NamedTuple):
 
 
 class _AnyTagLoader(yaml.SafeLoader):
-    """Reads any scenario YAML as plain data, tags kept (``_Tagged``), for ``_misfit``."""
+    """Reads any scenario YAML as plain data, tags kept (``_Tagged``): for the Python blocks'
+    args and for naming the field a malformed scenario gets wrong (``_fit``)."""
 
 
 def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> _Tagged:
@@ -300,15 +308,11 @@ def _represent_tagged(dumper: yaml.SafeDumper, tagged: _Tagged) -> yaml.Node:
 _TagDumper.add_representer(_Tagged, _represent_tagged)
 
 
-def _without_block_args(text: str, source: str) -> tuple[str, dict[str, dict]]:
-    """The scenario YAML ``text`` without the ``args`` of its Python blocks (which Drake's typed
-    loader cannot read: any YAML may be there), and those args by field ("grasp_detector",
-    "captioner"): plain Python (dicts, lists, scalars). InputError when args is not a mapping
-    of names, or holds a YAML tag."""
-    try:
-        data = yaml.load(text, Loader=_AnyTagLoader)
-    except yaml.YAMLError:
-        return text, {}  # Drake's loader says what is wrong
+def _pop_block_args(data, source: str) -> dict[str, dict]:
+    """The ``args`` of the Python blocks in the scenario YAML ``data`` (as ``_AnyTagLoader``
+    reads it), taken out of it (Drake's typed loader cannot read them: any YAML may be there),
+    by field ("grasp_detector", "captioner"): plain Python (dicts, lists, scalars). InputError
+    when args is not a mapping of names, or holds a YAML tag."""
     found = {}
     for field, tag in (("grasp_detector", "PythonGrasps"), ("captioner", "PythonCaption")):
         block = data.get(field) if isinstance(data, dict) else None
@@ -325,7 +329,7 @@ def _without_block_args(text: str, source: str) -> tuple[str, dict[str, dict]]:
             raise InputError(f"{source}: {field}.args: holds a YAML tag (!...); args are plain "
                              f"YAML: mappings, lists and scalars")
         found[field] = args
-    return (yaml.dump(data, Dumper=_TagDumper, sort_keys=False) if found else text), found
+    return found
 
 
 def _holds_tag(value) -> bool:
@@ -356,16 +360,6 @@ def _builtin_as_tag(config, field: str, source: str):
         if not isinstance(value, str):
             raise InputError(f"{source}: {field}.args.{key}: expected a string, got {_short(value)}")
     return tag(**config.args)
-
-
-def _misfit(text: str) -> str | None:
-    """Where the scenario YAML ``text`` does not fit the Scenario schema, as "path: what is
-    allowed, got what" (None when it cannot tell: Drake's own message is given then)."""
-    try:
-        data = yaml.load(text, Loader=_AnyTagLoader)
-    except yaml.YAMLError:
-        return None
-    return _fit(data, Scenario, "") if isinstance(data, dict) else None
 
 
 def _fields(schema) -> dict | None:
@@ -484,10 +478,11 @@ def check_scenario(scenario: Scenario, source: str) -> None:
         except CommandError as error:
             raise InputError(f"{source}: demonstrations[{i}].command: {error}") from None
         if demo.video:
-            if not resolve(demo.video).is_file():
+            video = resolve(demo.video)
+            if not video.is_file():
                 raise InputError(f"{source}: demonstrations[{i}].video: no such file {demo.video!r}")
             try:
-                check_video(resolve(demo.video))
+                check_video(video)
             except InputError as error:
                 raise InputError(f"{source}: demonstrations[{i}].video: {error}") from None
     if isinstance(scenario.grasp_detector, GNetGrasps) and scenario.grasp_detector.input not in ("rgbd", "rgb"):

@@ -30,9 +30,9 @@ def write_video(path: str | pathlib.Path, frames: np.ndarray, fps: float = DEFAU
 def read_video(path: str | pathlib.Path, min_frames: int = MIN_FRAMES) -> tuple[np.ndarray, float]:
     """All frames of a video file as uint8 (T, H, W, 3) RGB, and its frame rate (fps).
 
-    InputError if the file is missing, is not an mp4 or avi (``check_video``), or OpenCV cannot
-    decode ``min_frames`` frames of it."""
-    path = check_video(path, min_frames)
+    InputError if the file is missing, is not an mp4 or avi, or OpenCV cannot decode
+    ``min_frames`` frames of it."""
+    path = _video_path(path)
     with native_stderr_silenced():  # a broken file: ffmpeg's own line, then ours
         capture = cv2.VideoCapture(str(path))
         frames = []
@@ -48,21 +48,15 @@ def read_video(path: str | pathlib.Path, min_frames: int = MIN_FRAMES) -> tuple[
     if not frames:
         raise InputError(f"{path}: not a readable video (OpenCV decoded no frame); expected an "
                          "mp4 or avi file")
-    if len(frames) < min_frames:
-        raise InputError(f"{path}: a video of {len(frames)} frames; a demonstration needs at least "
-                         f"{min_frames} (the frames CNet samples from a clip)")
+    _check_length(path, len(frames), min_frames)
     return np.stack(frames), float(fps)
 
 
 def check_video(path: str | pathlib.Path, min_frames: int = MIN_FRAMES) -> pathlib.Path:
-    """``path`` if it names an existing ``VIDEO_SUFFIXES`` file whose header gives at least
-    ``min_frames`` frames (or none: some files do not say, and ``read_video`` counts them), else
-    an InputError; cheap enough for a scenario's checks."""
-    path = pathlib.Path(path)
-    if path.suffix.lower() not in VIDEO_SUFFIXES:
-        raise InputError(f"{path}: not a video file; expected an {' or '.join(VIDEO_SUFFIXES)} file")
-    if not path.is_file():
-        raise InputError(f"{path}: no such video file")
+    """``path`` if it names an existing ``VIDEO_SUFFIXES`` file that OpenCV opens and whose
+    header gives at least ``min_frames`` frames (or none: some files do not say, and
+    ``read_video`` counts them), else an InputError; cheap enough for a scenario's checks."""
+    path = _video_path(path)
     with native_stderr_silenced():
         capture = cv2.VideoCapture(str(path))
         try:
@@ -72,7 +66,22 @@ def check_video(path: str | pathlib.Path, min_frames: int = MIN_FRAMES) -> pathl
     if not opened:
         raise InputError(f"{path}: not a readable video (OpenCV cannot open it); expected an mp4 or "
                          "avi file")
-    if 0 < count < min_frames:
-        raise InputError(f"{path}: a video of {count} frames; a demonstration needs at least "
-                         f"{min_frames} (the frames CNet samples from a clip)")
+    if count > 0:
+        _check_length(path, count, min_frames)
     return path
+
+
+def _video_path(path: str | pathlib.Path) -> pathlib.Path:
+    """``path`` if it names an existing ``VIDEO_SUFFIXES`` file, else an InputError."""
+    path = pathlib.Path(path)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise InputError(f"{path}: not a video file; expected an {' or '.join(VIDEO_SUFFIXES)} file")
+    if not path.is_file():
+        raise InputError(f"{path}: no such video file")
+    return path
+
+
+def _check_length(path: pathlib.Path, frames: int, min_frames: int) -> None:
+    if frames < min_frames:
+        raise InputError(f"{path}: a video of {frames} frames; a demonstration needs at least "
+                         f"{min_frames} (the frames CNet samples from a clip)")

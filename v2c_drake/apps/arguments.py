@@ -16,6 +16,8 @@ import pathlib
 from collections.abc import Callable
 
 from v2c_drake.devices import DEVICE_NAMES, is_device_name
+from v2c_drake.errors import InputError
+from v2c_drake.io import probe_writable
 
 
 def _integer(text: str) -> int:
@@ -100,12 +102,16 @@ def add_device_argument(parser: argparse.ArgumentParser, runs: str, torchrun: bo
     parser.add_argument("--device", type=device, default="auto", help=help)
 
 
-def _probe(text: str, folder: bool) -> None:
-    """``text`` can be written (``io.probe_writable``): else one line saying why."""
-    from v2c_drake.io import probe_writable
-
+def _writable(text: str, folder: bool) -> None:
+    """``text`` (a file, or with ``folder`` a folder) can be written: the nearest existing folder
+    above it is a folder, and a file is created there and removed (``io.probe_writable``); else
+    one line saying why."""
+    path = pathlib.Path(text)
     try:
-        probe_writable(text, folder=folder)
+        nearest = next(p for p in ((path,) if folder else ()) + tuple(path.parents) if p.exists())
+        if not nearest.is_dir():
+            raise argparse.ArgumentTypeError(f"{_shown(text)}: {nearest} is not a folder")
+        probe_writable(path, folder=folder)
     except OSError as error:
         raise _unwritable(text, error) from None
 
@@ -128,14 +134,11 @@ def output_file(*suffixes: str) -> Callable[[str], str]:
         try:
             if path.is_dir():
                 raise argparse.ArgumentTypeError(f"{_shown(text)}: is a folder; give a file name")
-            if path.suffix.lower() not in suffixes:
-                raise argparse.ArgumentTypeError(f"{_shown(text)}: expected a {' or '.join(suffixes)} file")
-            folder = next(parent for parent in path.parents if parent.exists())
-        except OSError as error:
+        except OSError as error:  # a name too long for the file system
             raise _unwritable(text, error) from None
-        if not folder.is_dir():
-            raise argparse.ArgumentTypeError(f"{_shown(text)}: {folder} is not a folder")
-        _probe(text, folder=False)
+        if path.suffix.lower() not in suffixes:
+            raise argparse.ArgumentTypeError(f"{_shown(text)}: expected a {' or '.join(suffixes)} file")
+        _writable(text, folder=False)
         return text
     check.__name__ = f"{'/'.join(s.lstrip('.') for s in suffixes)} file"
     return check
@@ -147,20 +150,15 @@ def output_folder(text: str) -> str:
     try:
         if path.exists() and not path.is_dir():
             raise argparse.ArgumentTypeError(f"{_shown(text)}: is a file; give a folder")
-        folder = next(parent for parent in (path, *path.parents) if parent.exists())
-    except OSError as error:
+    except OSError as error:  # a name too long for the file system
         raise _unwritable(text, error) from None
-    if not folder.is_dir():
-        raise argparse.ArgumentTypeError(f"{_shown(text)}: {folder} is not a folder")
-    _probe(text, folder=True)
+    _writable(text, folder=True)
     return text
 
 
 def checked_output(text: str, *suffixes: str) -> str:
     """``output_file(*suffixes)`` for a path the command computes (a default under out/): an
     ``InputError`` naming it when it cannot be written."""
-    from v2c_drake.errors import InputError
-
     try:
         return output_file(*suffixes)(text)
     except argparse.ArgumentTypeError as error:
@@ -169,10 +167,9 @@ def checked_output(text: str, *suffixes: str) -> str:
 
 def block_name(*names: str) -> Callable[[str], str]:
     """One of ``names`` (a built-in perception block) or ``module:name``, a factory of your own
-    (``v2c_drake.blocks``: imported and checked when the command starts)."""
+    (``v2c_drake.blocks.import_factory`` checks, imports and calls it when the command starts)."""
     def check(text: str) -> str:
-        module, colon, name = text.partition(":")
-        if text in names or (colon and name and all(part.isidentifier() for part in module.split("."))):
+        if text in names or ":" in text:
             return text
         raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from "
                                          f"{', '.join(names)}, or give module:name)")

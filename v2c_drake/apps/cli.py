@@ -14,8 +14,8 @@ import sys
 
 from v2c_drake.apps import (caption_commands, data_commands, detector_commands, gnet_commands,
                             grasp_commands, shift_commands, task_commands)
-from v2c_drake.apps.arguments import (OneLineParser, add_device_argument, checked_output, device, output_file, output_folder,
-                                      positive_seconds)
+from v2c_drake.apps.arguments import (OneLineParser, add_device_argument, checked_output, device, output_file,
+                                      output_folder, positive_seconds)
 from v2c_drake.errors import InputError
 from v2c_drake.io import remove_unfinished
 
@@ -59,7 +59,7 @@ def _run(args: argparse.Namespace) -> None:
 
         resolve_device(args.device)  # a GPU this machine lacks: one line before the run
         scenario = with_device(scenario, args.device)
-    check_perception(scenario, args.scenario)  # unreadable weights, a missing GPU: before the demonstration
+    check_perception(scenario, args.scenario)  # unreadable weights, a missing GPU: before the demo
     stem = pathlib.Path(args.scenario).stem
     html = args.html or checked_output(f"out/{stem}_run.html", ".html")
     sheet = args.sheet or checked_output(f"out/{stem}_sheet.png", ".png")

@@ -41,8 +41,8 @@ from pydrake.systems.analysis import Simulator
 from systems.pick_place_planner import FAILED
 from v2c_drake import labels
 from v2c_drake.apps.diagrams import make_pick_place_diagram
-from v2c_drake.detectors import DETECTORS, TITLES, load_detector, weights_path
 from v2c_drake.blocks import make_grasp_block
+from v2c_drake.detectors import DETECTORS, TITLES, load_detector, weights_path
 from v2c_drake.errors import BlockError, InputError
 from v2c_drake.io import write_text_atomic
 from v2c_drake.parallel import worker_pool
@@ -183,10 +183,10 @@ def grasp_detector_for(perception: str, input_kind: str, weights: str | None = N
                        flag: str = "--weights") -> GraspDetector:
     """The grasp detector config of ``--perception`` / ``--input`` (GNet's only) / ``weights``
     (the command's ``flag``); InputError when unusable. "module:name" is a ``!PythonGrasps``
-    block (called with no args), made once here so that a factory that fails is one line. A competing detector
-    (``detectors.DETECTORS``, under the oracle-localisation protocol) is loaded here once, so a
-    missing or unreadable weights file (default ``models/weights/<detector>.pt``, which no
-    release ships yet) is one line before any trial runs."""
+    block (called with no args), made once here so that a factory that fails is one line. A
+    competing detector (``detectors.DETECTORS``, under the oracle-localisation protocol) is
+    loaded here once, so a missing or unreadable weights file (default
+    ``models/weights/<detector>.pt``) is one line before any trial runs."""
     if perception == "oracle":
         return OracleGrasps()
     if ":" in perception:  # a factory of your own: imported, called and checked here, once

@@ -192,6 +192,11 @@ def _figure(value) -> str:
     return "-" if value is None else f"{value:.3f}"
 
 
+def _points(drop: float) -> str:
+    """A drop from nominal as the signed change in points: 25.0 -> "-25", 0.0 -> "+0" (never "-0")."""
+    return f"{round(-drop):+d}"  # a whole number of points, so no negative zero
+
+
 def _is_metric(value) -> bool:
     """A report entry that is a figure (a number, or None where undefined), not a name or count
     list: the caption report's "model" is a name."""
@@ -247,7 +252,7 @@ def markdown(results: dict) -> str:
                   "| condition | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
         for condition, row in s["figures"].items():
             drops = s["drops"].get(condition, {})
-            cells = [_figure(row[c]) + ("" if drops.get(c) is None else f" ({0.0 - drops[c]:+.0f})") for c in columns]
+            cells = [_figure(row[c]) + ("" if drops.get(c) is None else f" ({_points(drops[c])})") for c in columns]
             lines.append(f"| {condition} | " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines) + "\n"

@@ -7,9 +7,9 @@ carried out by the robot (``v2c_drake.apps.run``); the task succeeds when the ob
 its target. Failures are attributed to a stage: caption, interpreter, grasp or place; a block of
 your own (``--captioner``/``--perception module:name``) that raises or returns what it may not
 fails its task at the caption or grasp stage with that one line as the reason, and the other
-tasks go on. Held-out
-shifts (``v2c_drake.shifts``: camera, demo_camera, lighting, clutter, noise, speed, hand) change
-every task's scene and demonstration by ``scenario.shifted_scenario``, from the task's seed.
+tasks go on. Held-out shifts (``v2c_drake.shifts``: camera, demo_camera, lighting, clutter,
+noise, speed, hand) change every task's scene and demonstration by ``scenario.shifted_scenario``,
+from the task's seed.
 """
 
 from __future__ import annotations
@@ -22,16 +22,16 @@ import json
 import numpy as np
 
 from v2c_drake import labels
+from v2c_drake.apps.diagrams import check_perception
 from v2c_drake.apps.grasp_trials import grasp_detector_for
 from v2c_drake.apps.run import run_scenario
 from v2c_drake.blocks import GRASP_FIELD, make_caption_block
-from v2c_drake.cnet.inference import VideoCaptioner
 from v2c_drake.commands import Command
 from v2c_drake.errors import BlockError
 from v2c_drake.io import write_text_atomic
 from v2c_drake.kit.devices import resolve_device
 from v2c_drake.parallel import worker_pool
-from v2c_drake.paths import DEFAULT_SCENARIO, resolve
+from v2c_drake.paths import DEFAULT_SCENARIO
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (Captioner, CNetCaption, DemonstrationConfig, GraspDetector, ObjectConfig,
                                 OracleCaption, OracleGrasps, PlacementRegion, PythonCaption, Scenario, V2CCaption,
@@ -132,9 +132,9 @@ def run_task_trials(tasks: int, seed: int, captioner: str, perception: str,
     resolve_device(device)  # a GPU this machine lacks: one line before the first task
     detector = on_device(grasp_detector_for(perception, input_kind, grasp_weights, flag="--grasp-weights"), device)
     caption = caption_block(captioner, caption_weights, device)
-    if captioner in CAPTIONERS:  # weights that cannot be read: one line before the first task
-        VideoCaptioner.load(resolve(caption.weights), resolve(caption.encoder),
-                            masker_weights=resolve(caption.masker_weights))
+    # weights that cannot be read: one line before the first task
+    check_perception(dataclasses.replace(_base_scenario(), grasp_detector=detector, captioner=caption),
+                     "eval tasks")
     seeds = [seed + i for i in range(shard[0], tasks, shard[1])]
     run = functools.partial(_run_task, captioner=caption, detector=detector, shifts=shifts)
     outcomes = {}

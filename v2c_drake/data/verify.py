@@ -14,7 +14,8 @@ Two kinds of set, told apart by their layout:
 
 ``verify`` returns the problems found, one line each naming the file; none means the set is
 whole. The evaluations check the split they read the same way before they start
-(``check_gnet_split``, ``check_demo_split``). Reading every video of a large set takes a while (about 4,000 clips a minute here).
+(``check_gnet_split``, ``check_demo_split``). Reading every video of a large set takes a while
+(about 4,000 clips a minute here).
 """
 
 from __future__ import annotations

@@ -348,8 +348,8 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, recipe: GNetRecipe 
     recorded = recipe_dict(recipe)
     stage_outputs = [out if k == len(recipe.stages) - 1 else stage_weights(out, stage.name)
                      for k, stage in enumerate(recipe.stages)]
-    for weights in stage_outputs:  # a checkpoint that cannot be resumed: one line before any work
-        load_checkpoint(checkpoint_path(weights), settings=None)
+    for weights in stage_outputs[1:]:  # the later stages' checkpoints: one line before any work
+        load_checkpoint(checkpoint_path(weights), settings=None)  # (the first's is read first anyway)
     for k, (stage, weights) in enumerate(zip(recipe.stages, stage_outputs)):
         if len(recipe.stages) > 1:
             log(f"stage {k + 1}/{len(recipe.stages)} ({stage.name}): {weights}")
