@@ -13,6 +13,7 @@ from v2c_drake.apps.cli import main
 from v2c_drake.cnet import features, train
 from v2c_drake.cnet.encoder import FrameEncoder
 from v2c_drake.cnet.model import CNet, with_model
+from v2c_drake.kit import fit
 from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.optim import OptimizerConfig
 from v2c_drake.kit.recipes import recipe_sha256
@@ -45,14 +46,14 @@ def caption_recipe(encoder, epochs: int, model: str = "cnet") -> train.CaptionRe
 
 
 def kill_after_first_checkpoint(monkeypatch):
-    real_save = train.save_checkpoint
+    real_save = fit.save_checkpoint
 
     def save_then_die(*args, **kwargs):
         real_save(*args, **kwargs)
         monkeypatch.undo()
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(train, "save_checkpoint", save_then_die)
+    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
 
 
 def test_training_lowers_the_loss_and_resumes(tiny, monkeypatch):

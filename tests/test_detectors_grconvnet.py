@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from v2c_drake.data.gnet_dataset import Example
-from v2c_drake.detectors.loss_terms import combine, parts
+from v2c_drake.detectors.loss_terms import combine
 from v2c_drake.detectors.grconvnet import (GRCONVNET_PAPER, HEIGHT_FRACTION, MAPS, GRConvNet,
                                            GRConvNetConfig, GRConvNetDataset, decode_grasps,
                                            grasp_maps, network_input)
@@ -73,12 +73,12 @@ def test_loss_falls_over_twenty_adam_steps():
     losses = []
     for _ in range(20):
         terms = net.loss_terms(images, targets)
-        loss, loss_parts = combine(terms), parts(terms)
+        loss = combine(terms)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(loss_parts["total"])
-        assert set(loss_parts) == {"total", *MAPS}
+        losses.append(loss.item())
+        assert set(terms) == set(MAPS)
     assert losses[-1] < 0.5 * losses[0], losses
 
 

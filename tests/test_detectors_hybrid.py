@@ -13,7 +13,7 @@ from v2c_drake.data.gnet_dataset import Example
 from v2c_drake.detectors import anchors as A
 from v2c_drake.detectors.hybrid import (HYBRID_PAPER, HybridConfig, HybridGrasp, anchors_for, decode,
                                         targets, training_pair)
-from v2c_drake.detectors.loss_terms import combine, parts
+from v2c_drake.detectors.loss_terms import combine
 from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners
 from v2c_drake.kit.optim import OptimizerConfig, make_optimizer
 
@@ -92,12 +92,12 @@ def test_loss_falls_on_tiny_synthetic_images():
     losses = []
     for _ in range(20):
         terms = model.loss_terms(images, batch, torch.Generator().manual_seed(0))
-        loss, loss_parts = combine(terms), parts(terms)
+        loss = combine(terms)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(loss_parts["total"])
-    assert set(loss_parts) == {"total", "grasp", "angle", "box"}
+        losses.append(loss.item())
+    assert set(terms) == {"grasp", "angle", "box"}
     assert losses[-1] < 0.6 * losses[0], losses
 
 

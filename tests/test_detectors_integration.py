@@ -27,6 +27,7 @@ from v2c_drake.detectors.multimodal import Crop, MultiModalConfig, MultiModalGra
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.grasp import Grasp, visible_objects
 from v2c_drake.gnet.model import GNet
+from v2c_drake.kit import fit
 from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR, gnet_weights
@@ -107,7 +108,7 @@ def test_a_step_of_each_detector_writes_weights_that_record_the_recipe(name, tra
     (record,) = history
     crops = len(detector_train.examples(name, data, tiny(name, recipes).model, [1, 3]))
     assert record["epoch"] == 1 and record["steps"] == (math.ceil(crops / 8) if name == "multimodal" else 1)
-    assert math.isfinite(record["loss_total"]) and math.isfinite(record["val_loss"])
+    assert math.isfinite(record["loss"]) and math.isfinite(record["val_loss"])
     model = load_detector(name, path)
     assert type(model).__name__ == {"grconvnet": "GRConvNet", "multimodal": "MultiModalGrasp",
                                     "hybrid": "HybridGrasp", "multiobject": "MultiObjectGrasp"}[name]
@@ -135,16 +136,16 @@ def test_a_killed_run_resumes_bit_exactly(name, data, recipes, tmp_path, monkeyp
     generator, so its state matters)."""
     recipe = tiny(name, recipes, epochs=2)
     history = detector_train.train(name, data, tmp_path / "whole.pt", recipe, **QUIET)
-    real_save = detector_train.save_checkpoint
+    real_save = fit.save_checkpoint
 
     def save_then_die(*args, **kwargs):
         real_save(*args, **kwargs)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(detector_train, "save_checkpoint", save_then_die)
+    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
     with pytest.raises(KeyboardInterrupt):
         detector_train.train(name, data, tmp_path / "killed.pt", recipe, **QUIET)
-    monkeypatch.setattr(detector_train, "save_checkpoint", real_save)
+    monkeypatch.setattr(fit, "save_checkpoint", real_save)
     assert not (tmp_path / "killed.pt").exists()
     messages = []
     resumed = detector_train.train(name, data, tmp_path / "killed.pt", recipe, progress=False, log=messages.append)

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from v2c_drake.data.gnet_dataset import Example
-from v2c_drake.detectors.loss_terms import combine, parts
+from v2c_drake.detectors.loss_terms import combine
 from v2c_drake.detectors.multimodal import (MULTIMODAL_PAPER, TARGETS, Crop, MultiModalConfig,
                                             MultiModalDataset, MultiModalGrasp, crop_input)
 from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners, rectangle_iou, visible_objects
@@ -74,13 +74,14 @@ def test_loss_falls_over_twenty_adam_steps():
     losses = []
     for _ in range(20):
         terms = net.loss_terms(crops, targets)
-        loss, loss_parts = combine(terms), parts(terms)
+        loss = combine(terms)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(loss_parts["total"])
-    assert set(loss_parts) == {"total", "position", "angle", "size"}
-    assert loss_parts["total"] == pytest.approx((loss_parts["position"] + loss_parts["angle"] + loss_parts["size"]) / 3, rel=1e-5)
+        losses.append(loss.item())
+    assert set(terms) == {"position", "angle", "size"}
+    means = [float(terms[k].sum.detach()) / terms[k].count for k in ("position", "angle", "size")]
+    assert loss.item() == pytest.approx(sum(means) / 3, rel=1e-5)
     assert losses[-1] < 0.5 * losses[0], losses
 
 

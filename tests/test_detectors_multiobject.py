@@ -12,7 +12,7 @@ import torch
 
 from v2c_drake.data.gnet_dataset import Example
 from v2c_drake.detectors import anchors as A
-from v2c_drake.detectors.loss_terms import combine, parts
+from v2c_drake.detectors.loss_terms import combine
 from v2c_drake.detectors.multiobject import (MULTIOBJECT_PAPER, MultiObjectConfig, MultiObjectGrasp, anchors_for,
                                              decode, proposals, rgd_input, roi_align, roi_targets, targets,
                                              training_pair)
@@ -117,12 +117,12 @@ def test_loss_falls_on_tiny_synthetic_images():
     losses = []
     for _ in range(20):
         terms = model.loss_terms(images, batch, torch.Generator().manual_seed(0))
-        loss, loss_parts = combine(terms), parts(terms)
+        loss = combine(terms)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(loss_parts["total"])
-    assert set(loss_parts) == {"total", "rpn_grasp", "rpn_box", "angle", "box"}
+        losses.append(loss.item())
+    assert set(terms) == {"rpn_grasp", "rpn_box", "angle", "box"}
     assert losses[-1] < 0.6 * losses[0], losses
 
 

@@ -21,9 +21,10 @@ from v2c_drake.gnet.grasp import visible_objects
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
 from v2c_drake.gnet.train import GNetRecipe, GNetTrainConfig, Run, Stage, kept_crops, override, stage_weights, train
+from v2c_drake.kit import fit
 from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.distributed import Process
-from v2c_drake.kit.optim import ScheduleConfig, make_optimizer
+from v2c_drake.kit.optim import ScheduleConfig
 from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR
 from v2c_drake.synth.gnet_scenes import generate_dataset
@@ -72,7 +73,7 @@ def runs(data, tmp_path_factory):
 def test_training_lowers_the_loss(runs):
     _, full, *_ = runs
     assert [h["epoch"] for h in full] == [1, 2, 3, 4]
-    assert full[-1]["loss_total"] < full[0]["loss_total"]
+    assert full[-1]["loss"] < full[0]["loss"]
     assert full[-1]["loss_seg"] < full[0]["loss_seg"]
     assert 0.0 <= full[-1]["val_foreground_iou"] <= 1.0
 
@@ -80,7 +81,7 @@ def test_training_lowers_the_loss(runs):
 def test_resume_continues_from_the_checkpoint(runs):
     out, _, first, resumed, messages = runs
     assert checkpoint_path(out / "part.pt").is_file()
-    assert any("resuming" in m and "after epoch 2" in m for m in messages)
+    assert any("resuming" in m and "in phase joint after epoch 2" in m for m in messages)
     assert [h["epoch"] for h in resumed] == [1, 2, 3, 4]
     assert resumed[:2] == first  # the first two epochs were not run again
     assert GNet.load(out / "part.pt").config == TINY
@@ -95,7 +96,7 @@ def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, augment):
         TINY, classifier=dataclasses.replace(TINY.classifier, dropout=0.3)))  # the global RNG matters
     history = train(data, tmp_path / "whole.pt", dropout, **QUIET)
     saves = []
-    real_save = gnet_train.save_checkpoint
+    real_save = fit.save_checkpoint
 
     def save_then_die(*args, **kwargs):
         real_save(*args, **kwargs)
@@ -103,7 +104,7 @@ def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, augment):
         if len(saves) in (1, 3):
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(gnet_train, "save_checkpoint", save_then_die)
+    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
     for _ in range(2):
         with pytest.raises(KeyboardInterrupt):
             train(data, tmp_path / "killed.pt", dropout, **QUIET)
@@ -170,7 +171,7 @@ def test_augmented_training_differs_and_is_reproducible(data, tmp_path, runs, au
     first = train(data, tmp_path / "a.pt", augmented, **QUIET)
     train(data, tmp_path / "b.pt", augmented, **QUIET)
     assert same_weights(GNet.load(tmp_path / "a.pt"), GNet.load(tmp_path / "b.pt"))
-    assert first[3]["loss_total"] != full[3]["loss_total"]  # the same run without it: other images
+    assert first[3]["loss"] != full[3]["loss"]  # the same run without it: other images
 
 
 def test_loader_workers_read_the_same_batches(data, tmp_path):
@@ -197,21 +198,21 @@ def test_processes_keep_the_crops_one_process_keeps():
     assert draw(Process())[0] is not None and kept_crops(counts, Process(), 10, torch.Generator()) == (None, 10)
 
 
-def test_the_paper_segnet_trains_a_step(data):
+def test_the_paper_segnet_trains_a_step(data, tmp_path):
     paper = override(recipe(Run(1)), arch="paper")
     assert (paper.model.segnet.widths, paper.model.segnet.convs_per_stage) == (SEGNET_PAPER.widths,
                                                                                SEGNET_PAPER.convs_per_stage)
-    config = dataclasses.replace(paper.model, resolution=(32, 32))  # 2**5 pixels a side: five poolings
-    model = GNet(config)
-    assert sum(p.numel() for p in model.segnet.parameters()) > 20e6
-    images = gnet_train.GNetDataset(data, config, "train")
-    before = [p.detach().clone() for p in model.segnet.parameters()]
-    optimizer = make_optimizer(model.parameters(), paper.train.optimizer)
-    one_step = dataclasses.replace(paper.train, batch_size=len(images))
-    history = gnet_train.joint_epochs(model, optimizer, Process().grad_scaler(), torch.Generator().manual_seed(0),
-                                      images, images, one_step, 1, 0, [], lambda *_: None, **QUIET)
-    assert math.isfinite(history[0]["loss_total"])
-    assert not all(torch.equal(a, b) for a, b in zip(before, model.segnet.parameters()))
+    network = dataclasses.replace(paper.model, resolution=(32, 32))  # 2**5 pixels a side: five poolings
+    images = gnet_train.GNetDataset(data, network, "train")
+    run = fit.start_run(tmp_path / "paper.ckpt", {}, {}, 0, lambda: GNet(network), Process(), log=lambda _: None)
+    assert sum(p.numel() for p in run.model.segnet.parameters()) > 20e6
+    before = [p.detach().clone() for p in run.model.segnet.parameters()]
+    config = dataclasses.replace(paper.train, batch_size=len(images))
+    one_step = fit.Phase("joint", 1, config.batch_size, config.optimizer, config.schedule)
+    history = fit.fit(run, one_step, images, gnet_train.joint_step(run, len(images), config),
+                      collate=gnet_train.collate, **QUIET)
+    assert history[0]["steps"] == 1 and math.isfinite(history[0]["loss"])
+    assert not all(torch.equal(a, b) for a, b in zip(before, run.model.segnet.parameters()))
 
 
 def test_a_checkpoint_of_other_settings_is_refused(runs, data):
@@ -267,15 +268,15 @@ def test_classifier_stage_tunes_only_the_classifier_and_resumes(runs, data, tmp_
         (tmp_path / f"stage.pt{suffix}").write_bytes((out / f"full.pt{suffix}").read_bytes())
     before = GNet.load(tmp_path / "stage.pt")
     history = train(data, tmp_path / "stage.pt", recipe(Run(4, 2)), **QUIET)
-    assert [h.get("epoch") for h in history[:4]] == [1, 2, 3, 4]
-    assert [h["classifier_epoch"] for h in history[4:]] == [1, 2]
+    assert [(h["phase"], h["epoch"]) for h in history] == [("joint", 1), ("joint", 2), ("joint", 3), ("joint", 4),
+                                                          ("classifier", 1), ("classifier", 2)]
     assert all(0.0 <= h["crop_accuracy"] <= 1.0 for h in history[4:])
     after = GNet.load(tmp_path / "stage.pt")
     assert same_weights(before.segnet, after.segnet) and not same_weights(before.classifier, after.classifier)
     messages = []
     again = train(data, tmp_path / "stage.pt", recipe(Run(4, 2)), progress=False, log=messages.append)
-    assert again == history and any("classifier stage after its epoch 2" in m for m in messages)
-    with pytest.raises(InputError, match="its classifier stage has begun, so its 4 joint epochs cannot grow to 5"):
+    assert again == history and any("in phase classifier after epoch 2" in m for m in messages)
+    with pytest.raises(InputError, match="its classifier phase has begun, so its 4 joint epochs cannot grow to 5"):
         train(data, tmp_path / "stage.pt", recipe(Run(5, 2)), **QUIET)
 
 
@@ -299,7 +300,7 @@ def test_init_fine_tunes_from_given_weights(runs, data, tmp_path):
     history = train(data, tmp_path / "tuned.pt", recipe(Run(1), init=str(out / "full.pt")), progress=False,
                     log=messages.append)
     assert any("starting from the weights of" in m for m in messages)
-    assert history[0]["loss_total"] < full[0]["loss_total"]  # below a random start's first epoch
+    assert history[0]["loss"] < full[0]["loss"]  # below a random start's first epoch
     other = dataclasses.replace(recipe(Run(1), init=str(out / "full.pt")), model=GNetConfig(
         input="rgbd", segnet=dataclasses.replace(TINY.segnet, widths=(8, 16, 16)), classifier=TINY.classifier,
         resolution=TINY.resolution))

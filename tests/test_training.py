@@ -15,7 +15,7 @@ from v2c_drake.cnet.train import DEMOS, CaptionRecipe, EncoderRecipe
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import GNet
 from v2c_drake.gnet.train import GNetRecipe, Run, Stage, override
-from v2c_drake.kit import checkpoints, devices, distributed, optim, weights
+from v2c_drake.kit import checkpoints, devices, distributed, fit, optim, weights
 from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig
 from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256, with_flags
 from v2c_drake.paths import CONFIGS_DIR, SHIPPED_WEIGHTS, resolve
@@ -286,3 +286,69 @@ def test_weights_file_round_trip_and_errors(tmp_path):
         with pytest.raises(InputError, match=f"{name}: {message}.*; HINT$") as e:
             weights.load_weights(tmp_path / name, build, "caption-model", "HINT")
         assert "\n" not in str(e.value)
+
+
+# ---------------------------------------------------------------------------------------------
+# the loop
+
+
+def toy_run(path, log=lambda _: None) -> fit.TrainingRun:
+    return fit.start_run(path, {"toy": 1}, {"recipe": "toy"}, 0, lambda: torch.nn.Sequential(
+        torch.nn.Linear(3, 8), torch.nn.Dropout(0.3), torch.nn.Linear(8, 1)), distributed.Process(), log)
+
+
+def toy_fit(run: fit.TrainingRun, epochs=(2, 2)) -> list[dict]:
+    """Phase "whole" trains the network, then phase "head" its last layer only; 10 items in
+    batches of 4 (the last one of 2)."""
+    x, y = torch.linspace(-1, 1, 30).reshape(10, 3), torch.arange(10.0).reshape(10, 1) / 10
+    data = torch.utils.data.TensorDataset(x, y)
+
+    def step(batch: fit.Batch) -> dict:
+        inputs, targets = batch.data
+        error = torch.nn.functional.mse_loss(run.model(inputs), targets, reduction="sum") / len(batch.indices)
+        return {"loss": error, "half": error / 2}
+
+    adam = OptimizerConfig("adam", lr=1e-2)
+    fit.fit(run, fit.Phase("whole", epochs[0], 4, adam, ScheduleConfig("cosine")), data, step,
+            lambda: {"val_score": 0.5}, progress=False, log=lambda _: None)
+    return fit.fit(run, fit.Phase("head", epochs[1], 4, adam, ScheduleConfig("cosine")), data, step,
+                   trains=run.model[2], progress=False, log=lambda _: None)
+
+
+def test_fit_trains_its_phases_in_order_and_records_each_epoch(tmp_path):
+    run = toy_run(tmp_path / "toy.ckpt")
+    first = [p.detach().clone() for p in run.model[0].parameters()]
+    history = toy_fit(run)
+    assert [(h["phase"], h["epoch"], h["steps"]) for h in history] == [("whole", 1, 3), ("whole", 2, 3),
+                                                                       ("head", 1, 3), ("head", 2, 3)]
+    assert all(h["loss_half"] == pytest.approx(h["loss"] / 2) for h in history)
+    assert [h.get("val_score") for h in history] == [0.5, 0.5, None, None]
+    assert checkpoints.load_checkpoint(tmp_path / "toy.ckpt", {"toy": 1})["stage"] == "head"
+    assert not torch.equal(first[0], run.model[0].weight)
+    assert fit.describe(history[0], 2).startswith("whole epoch 1/2: loss ") and "(half " in fit.describe(history[0], 2)
+
+
+def test_a_run_killed_in_either_phase_resumes_bit_exactly(tmp_path, monkeypatch):
+    toy_fit(toy_run(tmp_path / "whole.ckpt"))
+    real_save, saves = fit.save_checkpoint, []
+
+    def save_then_die(*args, **kwargs):
+        real_save(*args, **kwargs)
+        saves.append(kwargs["stage"])
+        if len(saves) in (1, 3):
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
+    for _ in range(2):
+        with pytest.raises(KeyboardInterrupt):
+            toy_fit(toy_run(tmp_path / "killed.ckpt"))
+    messages = []
+    resumed = toy_run(tmp_path / "killed.ckpt", messages.append)
+    toy_fit(resumed)
+    assert saves == ["whole", "whole", "head", "head"] and messages == [
+        f"resuming {tmp_path / 'killed.ckpt'} in phase head after epoch 1"]
+    whole = toy_run(tmp_path / "whole.ckpt")
+    toy_fit(whole)  # nothing left to train: the weights of the uninterrupted run's checkpoint
+    assert all(torch.equal(a, b) for a, b in zip(whole.model.state_dict().values(), resumed.model.state_dict().values()))
+    with pytest.raises(InputError, match="its head phase has begun, so its 2 whole epochs cannot grow to 3"):
+        toy_fit(toy_run(tmp_path / "whole.ckpt"), epochs=(3, 2))

@@ -37,7 +37,7 @@ def _train(args: argparse.Namespace) -> None:
         return
     last = history[-1]
     val = "-" if last["val_loss"] is None else f"{last['val_loss']:.4f}"
-    print(f"Saved {TITLES[args.detector]} to {args.out} after {last['epoch']} epochs: loss {last['loss_total']:.4f}, "
+    print(f"Saved {TITLES[args.detector]} to {args.out} after {last['epoch']} epochs: loss {last['loss']:.4f}, "
           f"val loss {val}, {sum(h['seconds'] for h in history) / 60:.1f} min training (recipe {config})")
 
 

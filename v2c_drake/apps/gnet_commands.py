@@ -46,11 +46,11 @@ def _train(args: argparse.Namespace) -> None:
     history = train(args.data, out, recipe, device=args.device, loader_workers=args.loader_workers)
     if not is_main_process():
         return
-    joint = [h for h in history if "epoch" in h][-1]
-    stage = [h for h in history if "classifier_epoch" in h]
+    joint = [h for h in history if h["phase"] == "joint"][-1]
+    stage = [h for h in history if h["phase"] == "classifier"]
     tail = f", val crop accuracy {stage[-1]['crop_accuracy']:.4f}" if stage else ""
     print(f"Saved GNet-{recipe.model.input.upper()} to {out} after {joint['epoch']} epochs"
-          f"{f' + {len(stage)} classifier epochs' if stage else ''}: loss {joint['loss_total']:.4f}, "
+          f"{f' + {len(stage)} classifier epochs' if stage else ''}: loss {joint['loss']:.4f}, "
           f"val foreground IoU {joint['val_foreground_iou']:.4f}{tail}, "
           f"{sum(h['seconds'] for h in history) / 60:.1f} min training (recipe {config})")
 

@@ -23,8 +23,8 @@ Three steps, each resumable:
    by; the test split is for reporting only). On the 2,000-clip set's cached features that schedule
    and decay took CNet's held-out exact accuracy from 0.928 (constant-rate Adam) to 0.935-0.938.
 
-Both trainers checkpoint every epoch to ``<out>.ckpt`` (``kit.checkpoints.save_checkpoint``) and a rerun
-resumes there, bit-exactly; the checkpoint stays when the run ends, so a rerun with more epochs
+Both trainers train by ``kit.fit`` (each adding its step, and CNet's its val exact), which
+checkpoints every epoch to ``<out>.ckpt``, and a rerun resumes there, bit-exactly; the checkpoint stays when the run ends, so a rerun with more epochs
 extends it (the schedule stretched). The VDM's object masks come from ``maskers`` (``masker``:
 gnet, GNet-RGB's, or ground_truth, the clips' rendered masks).
 
@@ -54,9 +54,10 @@ from v2c_drake.commands import HANDS, PAD_ID, encode, parse
 from v2c_drake.data.demo_clips import clip_record, instance_masks, load_split
 from v2c_drake.data.iit_v2c import Clip
 from v2c_drake.errors import InputError
-from v2c_drake.kit.checkpoints import checkpoint_path, save_checkpoint, start_run
+from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.distributed import start_process
-from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig
+from v2c_drake.kit.fit import Batch, Phase, fit, start_run
+from v2c_drake.kit.optim import OptimizerConfig, ScheduleConfig
 from v2c_drake.kit.recipes import recipe_dict
 from v2c_drake.kit.weights import save_weights
 from v2c_drake.paths import SHIPPED_WEIGHTS, repo_relative, resolve
@@ -228,68 +229,53 @@ class _Classify(torch.nn.Module):
 
 def train_encoder(data: str | pathlib.Path | list[str | pathlib.Path],
                   out: str | pathlib.Path = SHIPPED_WEIGHTS["frame_encoder"],
-                  recipe: EncoderRecipe = EncoderRecipe(), progress: bool = True, device: str = "cpu") -> dict:
+                  recipe: EncoderRecipe = EncoderRecipe(), progress: bool = True, device: str = "cpu",
+                  log=print) -> dict:
     """Pre-trains the frame encoder on the training splits of ``data`` (one data set folder or
     several, joined) by ``recipe`` (module docstring) on ``device`` (under torchrun, as one of its
-    processes: ``kit.distributed.start_process``) and writes it to ``out``; resumes from ``<out>.ckpt``.
-    Returns a summary dict."""
+    processes: ``kit.distributed.start_process``) and writes it to ``out``; resumes from
+    ``<out>.ckpt``. Returns a summary dict."""
     proc = start_process(device)
-    progress = progress and proc.main
+    if not proc.main:
+        progress, log = False, lambda _: None
     out = pathlib.Path(out)
-    masker_name = recipe.masker
     start = time.perf_counter()
     clips = [(folder, clip) for folder in _folders(data) for clip in load_split(folder, "train")]
-    images, visible, classes = _encoder_samples(clips, masker_name, recipe, progress)
+    images, visible, classes = _encoder_samples(clips, recipe.masker, recipe, progress)
     recorded = recipe_dict(recipe)
-    settings = {**_settings(recorded), "masker": masker_name, "samples": len(images)}
-    ckpt_path = checkpoint_path(out)
-    run = start_run(ckpt_path, settings, recipe.seed, lambda: FrameEncoder(recipe.model), recipe.optimizer, proc)
-    encoder, optimizer, scaler, generator, done, history = (run.model, run.optimizer, run.scaler, run.generator,
-                                                            run.epoch, run.history)
-    classify = proc.parallel(_Classify(encoder))
-    steps_per_epoch = -(-len(images) // recipe.batch_size)
-    schedule = Schedule(recipe.schedule, recipe.optimizer.lr, steps_per_epoch, recipe.epochs)
-    bar = progress_bar(range(done, recipe.epochs), desc="encoder", unit="epoch", disable=not progress)
-    for epoch in bar:
-        t0 = time.time()
-        encoder.train()
-        order = torch.randperm(len(images), generator=generator)
-        total = 0.0
-        for s in range(steps_per_epoch):
-            schedule.apply(optimizer, epoch, s)
-            idx = order[s * recipe.batch_size:(s + 1) * recipe.batch_size]
-            mine = proc.share(idx)
-            x = images[mine].to(proc.device).float() / 255.0
-            with proc.autocast():
-                loss = encoder_loss(classify(x), visible[mine].to(proc.device), classes[mine].to(proc.device),
-                                    loss_counts(visible[idx], classes[idx]))
-            proc.step(loss, optimizer, scaler)
-            total += proc.total(loss.detach()).item() * len(idx)
-        history = history + [{"epoch": epoch + 1, "loss": total / len(images), "seconds": time.time() - t0}]
-        if proc.main:
-            save_checkpoint(ckpt_path, model=encoder, optimizer=optimizer, stage="encoder", epoch=epoch + 1,
-                            history=history, settings=settings, recipe=recorded, generator=generator,
-                            scaler=scaler)
-        bar.set_postfix(loss=f"{history[-1]['loss']:.4f}")
+    settings = {**_settings(recorded), "masker": recipe.masker, "samples": len(images)}
+    run = start_run(checkpoint_path(out), settings, recorded, recipe.seed, lambda: FrameEncoder(recipe.model),
+                    proc, log)
+    classify = proc.parallel(_Classify(run.model))
+
+    def step(batch: Batch) -> dict[str, torch.Tensor]:
+        x, v, c = (t.to(proc.device) for t in batch.data)  # images uint8 (b, 3, S, S), targets
+        with proc.autocast():
+            return {"loss": encoder_loss(classify(x.float() / 255.0), v, c,
+                                         loss_counts(visible[batch.indices], classes[batch.indices]))}
+
+    phase = Phase("encoder", recipe.epochs, recipe.batch_size, recipe.optimizer, recipe.schedule)
+    history = fit(run, phase, torch.utils.data.TensorDataset(images, visible, classes), step, progress=progress,
+                  log=log)
     if proc.main:
-        save_weights(out, encoder, recorded)
+        save_weights(out, run.model, recorded)
     proc.barrier()  # the weights are there for every process
-    losses = [h["loss"] for h in history]
-    return {"samples": len(images), "epochs": len(history), "loss": losses[-1] if losses else float("nan"),
-            "losses": losses, "wall_s": time.perf_counter() - start, "masker": masker_name}
+    return _summary(history, start, recipe.masker) | {"samples": len(images)}
 
 
 def train_caption_model(data: str | pathlib.Path | list[str | pathlib.Path], out: str | pathlib.Path,
-                        recipe: CaptionRecipe = CaptionRecipe(), progress: bool = True, device: str = "cpu") -> dict:
+                        recipe: CaptionRecipe = CaptionRecipe(), progress: bool = True, device: str = "cpu",
+                        log=print) -> dict:
     """Trains CNet or V2C (``recipe.model.use_vdm``) by ``recipe`` on the cached features of the
     training splits of ``data`` (one data set folder or several, joined) on ``device`` (under
     torchrun, as one of its processes: ``kit.distributed.start_process``) and writes ``out``; resumes
-    from ``<out>.ckpt``. The val exact reported after each epoch is on the first folder's val
+    from ``<out>.ckpt``. The val exact recorded after each epoch is on the first folder's val
     split. With the backbone "ours" the frame encoder is pre-trained first on the first folder
     (``EncoderRecipe`` with the recipe's masker and seed) if ``recipe.encoder`` does not exist;
     an ImageNet backbone is used as it is (frozen). Returns a summary dict."""
     proc = start_process(device)
-    progress = progress and proc.main
+    if not proc.main:
+        progress, log = False, lambda _: None
     folders = _folders(data)
     data, out, encoder_weights = folders[0], pathlib.Path(out), resolve(recipe.encoder)
     masker_name, backbone = recipe.masker, recipe.model.backbone
@@ -297,7 +283,7 @@ def train_caption_model(data: str | pathlib.Path | list[str | pathlib.Path], out
     start = time.perf_counter()
     if backbone == "ours" and not encoder_weights.is_file():
         train_encoder(data, encoder_weights, EncoderRecipe(masker=recipe.masker, masker_weights=recipe.masker_weights,
-                                                           seed=recipe.seed), progress, device)
+                                                           seed=recipe.seed), progress, device, log)
     masker_weights = resolve(recipe.masker_weights)
     with proc.main_first():  # the main process caches the features, the others read them
         cached = [extract_features(folder, encoder_weights, masker_name, progress, device=proc.device,
@@ -326,66 +312,48 @@ def train_caption_model(data: str | pathlib.Path | list[str | pathlib.Path], out
     settings = {**{k: v for k, v in _settings(recorded).items() if k != "encoder"}, "masker": masker_name,
                 "features": features_key(encoder_weights, masker_name, backbone, backbone_weights, masker_weights),
                 "clips": len(train)}
-    ckpt_path = checkpoint_path(out)
     model_config = dataclasses.replace(  # the caption model records the backbone weights it reads
         recipe.model, backbone_sha256=backbone_digest(backbone, backbone_weights, encoder_weights))
-    run = start_run(ckpt_path, settings, recipe.seed, lambda: CNet(model_config), recipe.optimizer, proc)
-    net, optimizer, scaler, generator, done, history = (run.model, run.optimizer, run.scaler, run.generator,
-                                                        run.epoch, run.history)
-    model = proc.parallel(net)
-    steps_per_epoch = -(-len(train) // recipe.batch_size)
-    schedule = Schedule(recipe.schedule, recipe.optimizer.lr, steps_per_epoch, recipe.epochs)
+    run = start_run(checkpoint_path(out), settings, recorded, recipe.seed, lambda: CNet(model_config), proc, log)
+    model = proc.parallel(run.model)
     use_vdm = recipe.model.use_vdm
-    bar = progress_bar(range(done, recipe.epochs), desc=recipe.name, unit="epoch", disable=not progress)
-    for epoch in bar:
-        t0 = time.time()
-        net.train()
-        order = torch.randperm(len(train), generator=generator)
-        total = 0.0
-        for s in range(steps_per_epoch):
-            schedule.apply(optimizer, epoch, s)
-            idx = order[s * recipe.batch_size:(s + 1) * recipe.batch_size]
-            mine = proc.share(idx)
-            targets = captions[mine].to(proc.device)
-            with proc.autocast():
-                logits, _ = model(frames[mine].to(proc.device), vdm[mine].to(proc.device) if use_vdm else None,
-                                  targets)
-                # CNet's loss (cross entropy per non-pad target) summed over this process's share
-                # of the batch and divided by the whole batch's count of those targets
-                loss = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), targets.reshape(-1),
-                                       ignore_index=PAD_ID, reduction="sum") / int((captions[idx] != PAD_ID).sum())
-            proc.step(loss, optimizer, scaler, clip=recipe.grad_clip)
-            total += proc.total(loss.detach()).item() * len(idx)
-        history = history + [{"epoch": epoch + 1, "loss": total / len(train),
-                              "val_exact": _exact(net, features, val_rows, val) if proc.main and val else None,
-                              "seconds": time.time() - t0}]
-        if proc.main:
-            save_checkpoint(ckpt_path, model=net, optimizer=optimizer, stage=recipe.name, epoch=epoch + 1,
-                            history=history, settings=settings, recipe=recorded, generator=generator,
-                            scaler=scaler)
-        bar.set_postfix(loss=f"{history[-1]['loss']:.4f}",
-                        **({} if history[-1]["val_exact"] is None else {"val_exact": f"{history[-1]['val_exact']:.3f}"}))
+
+    def step(batch: Batch) -> dict[str, torch.Tensor]:
+        f, v, targets = (t.to(proc.device) for t in batch.data)  # (b, 30, D), (b, 2D) or (b, D), (b, T)
+        with proc.autocast():
+            logits, _ = model(f, v if use_vdm else None, targets)
+            # CNet's loss (cross entropy per non-pad target) summed over this process's share of
+            # the batch and divided by the whole batch's count of those targets
+            return {"loss": F.cross_entropy(logits.reshape(-1, logits.shape[-1]), targets.reshape(-1),
+                                            ignore_index=PAD_ID, reduction="sum")
+                    / int((captions[batch.indices] != PAD_ID).sum())}
+
+    def evaluate() -> dict:
+        """The share of the val clips whose greedy caption is their command exactly."""
+        if not val:
+            return {"val_exact": None}
+        predicted = predict(run.model, features["frames"][val_rows], vdm_features(features, run.model.config)[val_rows])
+        return {"val_exact": sum(c == clip.command for c, clip in zip(predicted, val)) / len(val)}
+
+    phase = Phase(recipe.name, recipe.epochs, recipe.batch_size, recipe.optimizer, recipe.schedule,
+                  recipe.grad_clip)
+    history = fit(run, phase, torch.utils.data.TensorDataset(frames, vdm, captions), step, evaluate,
+                  progress=progress, log=log)
     if proc.main:
-        net.save(out, recipe=recorded)
+        run.model.save(out, recipe=recorded)
     proc.barrier()  # the weights are there for every process
+    return _summary(history, start, masker_name) | {"clips": len(train)}
+
+
+def _summary(history: list[dict], start: float, masker: str) -> dict:
     losses = [h["loss"] for h in history]
-    return {"clips": len(train), "epochs": len(history), "loss": losses[-1] if losses else float("nan"),
-            "losses": losses, "wall_s": time.perf_counter() - start, "masker": masker_name}
+    return {"epochs": len(history), "loss": losses[-1] if losses else float("nan"), "losses": losses,
+            "wall_s": time.perf_counter() - start, "masker": masker}
 
 
 def _folders(data: str | pathlib.Path | list[str | pathlib.Path]) -> list[pathlib.Path]:
     """One data set folder or several, as a list of paths."""
     return [pathlib.Path(d) for d in ([data] if isinstance(data, (str, pathlib.Path)) else data)]
-
-
-def _exact(net: CNet, features: dict, rows: torch.Tensor, clips: list[Clip]) -> float:
-    """The share of ``clips`` (the cached ``features``' ``rows``) whose greedy caption by ``net``
-    is their command exactly; ``net`` is left in training mode."""
-    net.eval()
-    with torch.no_grad():
-        captions = predict(net, features["frames"][rows], vdm_features(features, net.config)[rows])
-    net.train()
-    return sum(c == clip.command for c, clip in zip(captions, clips)) / len(clips)
 
 
 def _settings(recorded: dict) -> dict:

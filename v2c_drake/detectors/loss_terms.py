@@ -30,14 +30,3 @@ def combine(terms: dict[str, LossTerm], counts: torch.Tensor | None = None) -> t
     the terms' own counts (a whole batch's, when the terms are one process's share of it)."""
     counts = torch.tensor([float(t.count) for t in terms.values()]) if counts is None else counts
     return sum(t.weight * t.sum / max(float(n), 1.0) for t, n in zip(terms.values(), counts.tolist()))
-
-
-def parts(terms: dict[str, LossTerm], sums: torch.Tensor | None = None,
-          counts: torch.Tensor | None = None) -> dict[str, float]:
-    """{"total", and each term's mean} as floats, for logging; ``sums`` and ``counts`` (one per
-    term) the whole batch's in place of the terms' own."""
-    sums = torch.stack([t.sum.detach().float() for t in terms.values()]) if sums is None else sums
-    counts = torch.tensor([float(t.count) for t in terms.values()]) if counts is None else counts
-    means = {name: float(s) / max(float(n), 1.0) for name, s, n in zip(terms, sums.tolist(), counts.tolist())}
-    return {"total": sum(t.weight * means[name] for name, t in terms.items()), **means}
-

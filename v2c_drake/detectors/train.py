@@ -18,8 +18,8 @@ run's generator, ``train.batch_size`` examples a step (images; Multi-Modal: crop
 each network defines (``loss``; the anchor detectors draw their minibatches of references from
 the run's generator too). After each epoch the mean loss of up to ``train.val_images`` val-split
 images (their crops for Multi-Modal; the training images when the set has no val image) in
-eval mode is recorded, and the run's state goes to ``<out>.ckpt`` (``kit.checkpoints.save_checkpoint``),
-from which a rerun resumes, bit-exactly on the CPU (the weights of a run killed after an epoch
+eval mode is recorded, and the run's state goes to ``<out>.ckpt`` (the loop is ``kit.fit``'s,
+the detectors adding their step and validation loss), from which a rerun resumes, bit-exactly on the CPU (the weights of a run killed after an epoch
 and resumed are those of one never interrupted). A checkpoint of other settings (anything but
 the epoch count, which may grow: the cosine then stretches) is refused. The weights file
 (``kit.weights.save_weights``) records the recipe.
@@ -40,9 +40,7 @@ generator), so the processes together take the step one process would, to float 
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
-import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
@@ -53,18 +51,18 @@ from v2c_drake.detectors import check_name, network_class
 from v2c_drake.detectors.grconvnet import GRConvNetConfig, GRConvNetDataset
 from v2c_drake.detectors.hybrid import HybridConfig, HybridGrasp
 from v2c_drake.detectors.hybrid import training_pair as hybrid_pair
-from v2c_drake.detectors.loss_terms import LossTerm, combine, parts
+from v2c_drake.detectors.loss_terms import LossTerm, combine
 from v2c_drake.detectors.multimodal import MultiModalConfig, MultiModalDataset
 from v2c_drake.detectors.multiobject import MultiObjectConfig, MultiObjectGrasp
 from v2c_drake.detectors.multiobject import training_pair as multiobject_pair
 from v2c_drake.errors import InputError
-from v2c_drake.kit.checkpoints import checkpoint_path, save_checkpoint, start_run
+from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.devices import map_tensors
 from v2c_drake.kit.distributed import Process, start_process
-from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig
+from v2c_drake.kit.fit import Batch, Phase, fit, start_run
+from v2c_drake.kit.optim import OptimizerConfig, ScheduleConfig
 from v2c_drake.kit.recipes import recipe_dict
 from v2c_drake.kit.weights import save_weights
-from v2c_drake.progress import progress_bar
 
 DATA = "v2c data gnet --out data/gnet --images 5160 --seed 0"  # the set the recipes assume (GNet's)
 STAGE = "train"  # the checkpoint's stage (one stage)
@@ -224,9 +222,9 @@ def train(detector: str, data: str | pathlib.Path, out: str | pathlib.Path, reci
     the module docstring), on ``device`` (``kit.devices.resolve_device``'s names; under torchrun,
     one of its processes: ``kit.distributed.start_process``), the training examples read by
     ``loader_workers`` DataLoader worker processes (0: by this one, which then keeps them in
-    memory when the recipe's ``cache`` is on). Returns the per-epoch history: dicts with
-    ``epoch``, ``loss_total`` and the loss's parts (``loss_<part>``), ``val_loss``, ``steps``
-    and ``seconds``."""
+    memory when the recipe's ``cache`` is on). Returns the per-epoch history (``kit.fit``):
+    dicts with ``epoch``, ``loss`` and the loss's parts (``loss_<part>``), ``val_loss`` and
+    ``seconds``."""
     check_name(detector)
     proc = start_process(device)
     if not proc.main:
@@ -250,92 +248,53 @@ def train(detector: str, data: str | pathlib.Path, out: str | pathlib.Path, reci
     settings = {"detector": detector, "model": asdict(recipe.model),
                 "train": {k: v for k, v in asdict(config).items() if k != "epochs"},
                 "examples": len(train_set)}
-    ckpt_path = checkpoint_path(out)
-    run = start_run(ckpt_path, settings, config.seed, lambda: network_class(detector)(recipe.model), config.optimizer, proc)
-    model, optimizer, scaler, generator, done, history = (run.model, run.optimizer, run.scaler, run.generator,
-                                                          run.epoch, run.history)
-    if done:
-        log(f"resuming from {ckpt_path} after epoch {done}")
-    loss_terms = proc.parallel(LossTerms(model))
-    steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
-    schedule = Schedule(config.schedule, config.optimizer.lr, steps_per_epoch, config.epochs)
-    for epoch in range(done, config.epochs):
-        t0 = time.time()
-        model.train()
-        order = torch.randperm(len(train_set), generator=generator)
-        batches = [order[s * config.batch_size:(s + 1) * config.batch_size] for s in range(steps_per_epoch)]
-        shares = [proc.share(torch.arange(len(b))) for b in batches]  # positions in each global batch
-        # this process's examples of each batch (an empty share reads the batch's first, cut to none
-        # in share_loss), read by the loader's workers; their seeds from a generator of its own
-        loader = torch.utils.data.DataLoader(
-            train_set, batch_sampler=[(b[p] if len(p) else b[:1]).tolist() for b, p in zip(batches, shares)],
-            num_workers=loader_workers, pin_memory=proc.device.type == "cuda", generator=torch.Generator())
-        sums: dict[str, float] = {}
-        bar = progress_bar(loader, desc=f"{detector} epoch {epoch + 1}/{config.epochs}", unit="step",
-                           disable=not progress)
-        for s, batch in enumerate(bar):
-            schedule.apply(optimizer, epoch, s)
-            seeds = torch.randint(2**62, (len(batches[s]),), generator=generator)  # the global batch's
-            loss, step_parts = share_loss(loss_terms, batch, seeds[shares[s]], proc)
-            proc.step(loss, optimizer, scaler, clip=config.clip)
-            for k, v in step_parts.items():
-                sums[k] = sums.get(k, 0.0) + v
-            bar.set_postfix(loss=f"{step_parts['total']:.3f}")
-        bar.close()
-        record = {"epoch": epoch + 1, **{f"loss_{k}": v / steps_per_epoch for k, v in sums.items()},
-                  "val_loss": validation_loss(model, val_set, config.batch_size) if proc.main else None,
-                  "steps": steps_per_epoch, "seconds": time.time() - t0}
-        history = history + [record]
-        if proc.main:
-            save_checkpoint(ckpt_path, model=model, optimizer=optimizer, stage=STAGE, epoch=epoch + 1,
-                            history=history, settings=settings, recipe=recorded, generator=generator, scaler=scaler)
-        val = "-" if record["val_loss"] is None else f"{record['val_loss']:.4f}"
-        log(f"epoch {epoch + 1}: loss {record['loss_total']:.4f}, val loss {val}, {record['seconds']:.0f} s")
-    model.eval()
+    run = start_run(checkpoint_path(out), settings, recorded, config.seed,
+                    lambda: network_class(detector)(recipe.model), proc, log)
+    loss_terms = proc.parallel(LossTerms(run.model))
+
+    def step(batch: Batch) -> dict[str, torch.Tensor]:
+        seeds = torch.randint(2**62, (len(batch.indices),), generator=run.generator)  # the global batch's
+        return share_losses(loss_terms, batch.data, proc.share(seeds), proc)
+
+    phase = Phase(STAGE, config.epochs, config.batch_size, config.optimizer, config.schedule, config.clip)
+    evaluate = lambda: {"val_loss": validation_loss(run.model, val_set, config.batch_size)}
+    history = fit(run, phase, train_set, step, evaluate, loader_workers=loader_workers, progress=progress,
+                  log=log)
+    run.model.eval()
     if proc.main:
-        save_weights(out, model, recorded)
+        save_weights(out, run.model, recorded)
     proc.barrier()  # the weights are there for every process
     return history
 
 
-def share_loss(loss_terms: torch.nn.Module, batch, seeds: torch.Tensor,
-               proc: Process) -> tuple[torch.Tensor, dict[str, float]]:
-    """This process's part of the loss of a global batch (see ``loss_terms``: its share's sums
-    over the whole batch's counts) and the batch's loss parts. ``batch``: the collated
-    (inputs, targets) of its share, ``seeds`` their per-image seeds of the reference sampling.
-    A process whose share is empty (a last batch smaller than the processes; no seeds) runs the
-    network on no images (its batch cut to none), so that it takes part in each step's
-    collectives."""
-    if len(seeds) == 0:
-        batch = map_tensors(batch, lambda t: t[:0])
+def share_losses(loss_terms: torch.nn.Module, batch, seeds: torch.Tensor, proc: Process) -> dict[str, torch.Tensor]:
+    """This process's part of the losses of a global batch (see ``loss_terms``: its share's sums
+    over the whole batch's counts): "loss", what the step takes, and each term's mean. ``batch``:
+    the collated (inputs, targets) of its share (no rows when the share is empty, so that the
+    process takes part in the step's collectives), ``seeds`` their per-image seeds of the
+    reference sampling."""
     batch = map_tensors(batch, lambda t: t.to(proc.device, non_blocking=True))
     with proc.autocast():
         terms = loss_terms(*batch, image_generators(seeds))
     counts = proc.total(torch.tensor([float(t.count) for t in terms.values()], dtype=torch.float64,
                                      device=proc.device))
-    sums = proc.total(torch.stack([t.sum.detach().double() for t in terms.values()]))
-    return combine(terms, counts), parts(terms, sums, counts)
+    return {"loss": combine(terms, counts),
+            **{name: t.sum / max(float(n), 1.0) for (name, t), n in zip(terms.items(), counts.tolist())}}
 
 
-@torch.no_grad()
 def validation_loss(model: torch.nn.Module, data: torch.utils.data.Dataset, batch_size: int) -> float | None:
-    """The mean loss of ``data``'s examples (batches of ``batch_size``, weighted by their
-    size) in eval mode, the anchor minibatches drawn from a generator of its own (seed 0), so
-    the run's random states are untouched; None when there are none."""
+    """The mean loss of ``data``'s examples (batches of ``batch_size``, weighted by their size)
+    by ``model`` (in eval mode, without gradients: ``kit.fit``'s evaluation), the anchor
+    minibatches drawn from a generator of its own (seed 0), so the run's random states are
+    untouched; None when there are none."""
     if len(data) == 0:
         return None
-    was_training = model.training
-    model.eval()
     device = next(model.parameters()).device
     generator = torch.Generator().manual_seed(0)
     total = 0.0
-    try:
-        for start in range(0, len(data), batch_size):
-            items = [data[i] for i in range(start, min(start + batch_size, len(data)))]
-            inputs, targets = map_tensors(torch.utils.data.default_collate(items), lambda t: t.to(device))
-            generators = [generator] * len(items)
-            loss = combine(LossTerms(model)(inputs, targets, generators))
-            total += loss.item() * len(items)
-    finally:
-        model.train(was_training)
+    for start in range(0, len(data), batch_size):
+        items = [data[i] for i in range(start, min(start + batch_size, len(data)))]
+        inputs, targets = map_tensors(torch.utils.data.default_collate(items), lambda t: t.to(device))
+        loss = combine(LossTerms(model)(inputs, targets, [generator] * len(items)))
+        total += loss.item() * len(items)
     return total / len(data)

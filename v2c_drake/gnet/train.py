@@ -39,12 +39,13 @@ GNet learns from beyond the rendered ones while staying clear of the held-out ``
 A recipe's ``stages`` run in order, each starting from the weights of the one before (the first
 from ``init``, or random weights); a stage before the last writes its weights beside ``out`` as
 ``<out stem>.<stage name>.pt``. A stage's ``runs`` each go on from the last one's checkpoint with
-larger epoch counts, as a run was extended by resuming it (which stretches the cosine). Every
-epoch's state goes to ``<weights>.ckpt`` (``kit.checkpoints.save_checkpoint``: stage "joint" or
-"classifier"), a rerun resumes from it, bit-exactly, and a checkpoint of other settings (all but
-the epoch counts and ``split_by_category``, which only changes how clusters are taken) is
-refused. Per-epoch metrics: the mean loss parts and a quick foreground IoU on up to
-``val_images`` val-split images at the network's resolution.
+larger epoch counts, as a run was extended by resuming it (which stretches the cosine). A run
+trains by ``kit.fit`` in two phases, "joint" (``joint_step``) and "classifier"
+(``classifier_step``): every epoch's state goes to ``<weights>.ckpt``, a rerun resumes from it,
+bit-exactly, and a checkpoint of other settings (all but the epoch counts and
+``split_by_category``, which only changes how clusters are taken) is refused. Per-epoch metrics:
+the mean loss parts and a quick foreground IoU on up to ``val_images`` val-split images at the
+network's resolution; in the classifier phase, the accuracy on the val split's cluster crops.
 
 Training runs on a device (``train``'s ``device``: the CPU, or a GPU with mixed precision) and,
 under torchrun, in several processes (``kit.distributed.Process``): each reads its share of every
@@ -59,8 +60,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
-import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -74,10 +73,11 @@ from v2c_drake.gnet.colour_mask import classifier_input
 from v2c_drake.gnet.grasp import visible_objects
 from v2c_drake.gnet.model import INPUT_CHANNELS, GNet, GNetConfig, preprocess, segmentation_target
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
-from v2c_drake.kit.checkpoints import checkpoint_path, load_checkpoint, restore, save_checkpoint
-from v2c_drake.kit.devices import cpu_interface, seed_everything
+from v2c_drake.kit.checkpoints import checkpoint_path, load_checkpoint
+from v2c_drake.kit.devices import cpu_interface
 from v2c_drake.kit.distributed import Process, start_process
-from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig, make_optimizer
+from v2c_drake.kit.fit import Batch, Phase, TrainingRun, fit, start_run
+from v2c_drake.kit.optim import OptimizerConfig, ScheduleConfig
 from v2c_drake.kit.recipes import recipe_dict
 from v2c_drake.labels import CATEGORY_NAMES, NUM_CLASSES
 from v2c_drake.paths import resolve
@@ -314,12 +314,10 @@ def kept_crops(counts: torch.Tensor, proc: Process, max_crops: int,
     return local_first[image[chosen]] + chosen - first[image[chosen]], max_crops
 
 
-@torch.no_grad()
 def quick_foreground_iou(model: GNet, data: GNetDataset, count: int) -> float:
     """Foreground IoU (any object vs background, object where P(background) < 1/2, as
     ``GNet.detect``) over the first ``count`` items of ``data``, at the network's resolution, on
-    the network's device."""
-    model.eval()
+    the network's device (in eval mode, without gradients: ``kit.fit``'s evaluation)."""
     device = next(model.parameters()).device
     inter = union = 0
     for i in range(min(count, len(data))):
@@ -328,7 +326,6 @@ def quick_foreground_iou(model: GNet, data: GNetDataset, count: int) -> float:
         truth = item["seg_target"] > 0
         inter += int((pred & truth).sum())
         union += int((pred | truth).sum())
-    model.train()
     return inter / max(union, 1)
 
 
@@ -353,144 +350,125 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, recipe: GNetRecipe 
     for k, (stage, weights) in enumerate(zip(recipe.stages, stage_outputs)):
         if len(recipe.stages) > 1:
             log(f"stage {k + 1}/{len(recipe.stages)} ({stage.name}): {weights}")
-        for run in stage.runs:
-            history = train_stage(data, weights, recipe, stage, run, init, recorded, proc, loader_workers,
+        for stage_run in stage.runs:
+            history = train_stage(data, weights, recipe, stage, stage_run, init, recorded, proc, loader_workers,
                                   progress, log)
         init = weights
     return history
 
 
-def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe, stage: Stage, run: Run,
+def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe, stage: Stage, stage_run: Run,
                 init: pathlib.Path | None, recorded: dict, proc: Process = Process(), loader_workers: int = 0,
                 progress: bool = True, log=print) -> list[dict]:
-    """One run of one stage: ``run.epochs`` joint epochs then ``run.classifier_epochs``
-    classifier epochs, resumed from ``out``.ckpt when present, the weights written to ``out``
-    (recording the recipe dict ``recorded``) by the main process. ``init``: GNet weights of the
-    same networks to start from instead of random ones."""
+    """One run of one stage: ``stage_run.epochs`` joint epochs then ``stage_run.classifier_epochs``
+    classifier epochs (``kit.fit`` phases "joint" and "classifier"), resumed from ``out``.ckpt
+    when present, the weights written to ``out`` (recording the recipe dict ``recorded``) by the
+    main process. ``init``: GNet weights of the same networks to start from instead of random
+    ones."""
     config = recipe.train
     train_set = GNetDataset(data, recipe.model, "train", cache=loader_workers == 0, images=stage.images)
     try:
         val_set = GNetDataset(data, recipe.model, "val", cache=True, images=stage.images)
     except InputError:  # a tiny set may have no val image; validate on training images then
         val_set = train_set
-    ckpt_path = checkpoint_path(out)
     settings = {"model": {k: v for k, v in asdict(recipe.model).items() if k != "split_by_category"},
                 "train": asdict(config), "stage": stage.name, "images": len(train_set),
                 "init": None if init is None else init.name}
-    ckpt = load_checkpoint(ckpt_path, settings)
-    generator = seed_everything(config.seed)
-    model = proc.prepare(GNet(recipe.model))
-    scaler = proc.grad_scaler()
-
-    def save(optimizer, phase: str, epoch: int, history: list[dict]) -> None:
-        if proc.main:
-            save_checkpoint(ckpt_path, model=model, optimizer=optimizer, stage=phase, epoch=epoch, history=history,
-                            settings=settings, recipe=recorded, generator=generator, scaler=scaler)
-
-    history = []
-    if ckpt is None or ckpt["stage"] == "joint":
-        optimizer = make_optimizer(model.parameters(), config.optimizer)
-        done = 0
-        if ckpt is not None:
-            restore(ckpt, model, optimizer, generator, scaler)
-            done, history = ckpt["epoch"], ckpt["history"]
-            log(f"resuming from {ckpt_path} after epoch {done}")
-        elif init is not None:
-            start = GNet.load(init)
-            if (start.config.segnet, start.config.classifier) != (recipe.model.segnet, recipe.model.classifier):
-                raise InputError(f"{init}: its SegNet or classifier differs from the network being trained")
-            model.load_state_dict(start.state_dict())
-            log(f"starting from the weights of {init}")
-        history = joint_epochs(model, optimizer, scaler, generator, train_set, val_set, config, run.epochs, done,
-                               history, save, proc, loader_workers, progress, log)
-        ckpt = None
-    else:
-        joint = sum("epoch" in h for h in ckpt["history"])
-        if run.epochs > joint:
-            raise InputError(f"{ckpt_path}: its classifier stage has begun, so its {joint} joint epochs "
-                             f"cannot grow to {run.epochs}; delete it to start over")
-    if ckpt is not None or run.classifier_epochs:
-        history = finetune_classifier(model, scaler, generator, data, stage.images, config.classifier,
-                                      run.classifier_epochs, ckpt, history, save, proc, progress, log,
-                                      config.colour_augment)
+    run = start_run(checkpoint_path(out), settings, recorded, config.seed, lambda: GNet(recipe.model), proc, log)
+    model = run.model
+    joint = Phase("joint", stage_run.epochs, config.batch_size, config.optimizer, config.schedule)
+    run.resume(joint)
+    if run.fresh and init is not None:
+        start = GNet.load(init)
+        if (start.config.segnet, start.config.classifier) != (recipe.model.segnet, recipe.model.classifier):
+            raise InputError(f"{init}: its SegNet or classifier differs from the network being trained")
+        model.load_state_dict(start.state_dict())
+        log(f"starting from the weights of {init}")
+    fit(run, joint, train_set, joint_step(run, len(train_set), config), collate=collate,
+        evaluate=lambda: {"val_foreground_iou": quick_foreground_iou(model, val_set, config.val_images)},
+        loader_workers=loader_workers, progress=progress, log=log)
+    c = config.classifier
+    classifier = Phase("classifier", stage_run.classifier_epochs, c.batch_size, c.optimizer, c.schedule)
+    if run.resume(classifier, model.classifier.parameters()) < classifier.epochs:
+        crops, labels = cluster_crops(model, data, "train", c.min_cluster_overlap, progress, stage.images)
+        try:
+            val_crops, val_labels = cluster_crops(model, data, "val", c.min_cluster_overlap, False, stage.images)
+        except InputError:  # a tiny set may have no val image
+            val_crops, val_labels = crops, labels
+        fit(run, classifier, torch.utils.data.TensorDataset(crops, labels),
+            classifier_step(run, config.colour_augment), trains=model.classifier,
+            evaluate=lambda: {"crop_accuracy": crop_accuracy(model, val_crops, val_labels)},
+            progress=progress, log=log)
+    model.eval()
     if proc.main:
         model.save(out, recipe=recorded)
     proc.barrier()  # the next stage, or run, starts from these files in every process
-    return history
+    return run.history
 
 
-def joint_epochs(model: GNet, optimizer: torch.optim.Optimizer, scaler: torch.amp.GradScaler,
-                 generator: torch.Generator, train_set: GNetDataset, val_set: GNetDataset, config: GNetTrainConfig,
-                 epochs: int, done: int, history: list[dict], save: Callable, proc: Process = Process(),
-                 loader_workers: int = 0, progress: bool = True, log=print) -> list[dict]:
-    """Joint epochs ``done`` .. ``epochs`` - 1 of L = L_seg + L_cls, each checkpointed with
-    ``save``; returns ``history`` with a record per epoch (``epoch``, ``loss_total``,
-    ``loss_seg``, ``loss_cls``, ``val_foreground_iou``, ``seconds``) appended.
+def joint_step(run: TrainingRun, images: int, config: GNetTrainConfig):
+    """The step of the joint phase, L = L_seg + L_cls, over ``images`` training images.
 
-    Each epoch's order of the training images is drawn in this process from ``generator``, and
-    a DataLoader with ``loader_workers`` workers reads ``proc``'s share of each batch of it (so
-    the batches do not depend on the workers: they draw nothing at random); the crops a step
-    keeps are drawn here too (``kept_crops``), and so are the augmentations' values
-    (``repaint_draws``, ``colour_gains``, ``blur_draws``). With several processes every batch
-    needs an image for each (InputError otherwise)."""
-    steps_per_epoch = math.ceil(len(train_set) / config.batch_size)
-    last = len(train_set) - (steps_per_epoch - 1) * config.batch_size
+    A batch's crops are those of its images' visible objects, of which L_cls takes at most
+    ``max_crops`` (``kept_crops``); those and the augmentations' values (``repaint_draws``,
+    ``colour_gains``, ``blur_draws``) are drawn for the global batch from the run's generator,
+    so every process draws alike. With several processes every batch needs an image for each
+    (InputError otherwise)."""
+    proc, generator = run.proc, run.generator
+    steps = math.ceil(images / config.batch_size)
+    last = images - (steps - 1) * config.batch_size
     if last < proc.world_size:
         raise InputError(f"{proc.world_size} processes need at least {proc.world_size} images in every batch, "
-                         f"and the last batch of {len(train_set)} training images by {config.batch_size} has "
+                         f"and the last batch of {images} training images by {config.batch_size} has "
                          f"{last}; change the batch size")
-    schedule = Schedule(config.schedule, config.optimizer.lr, steps_per_epoch, epochs)
-    pixels = math.prod(model.config.resolution)  # of an image
-    joint = proc.parallel(JointLoss(model), find_unused_parameters=True)  # no crops: no classifier
+    pixels = math.prod(run.model.config.resolution)  # of an image
+    joint = proc.parallel(JointLoss(run.model), find_unused_parameters=True)  # no crops: no classifier
     to_device = lambda t: t.to(proc.device, non_blocking=True)
-    model.train()
-    for epoch in range(done, epochs):
-        t0 = time.time()
-        order = torch.randperm(len(train_set), generator=generator)
-        batches = [order[s * config.batch_size:(s + 1) * config.batch_size] for s in range(steps_per_epoch)]
-        # the loader draws its workers' seeds from a generator of its own, not from torch's
-        loader = torch.utils.data.DataLoader(train_set, batch_sampler=[proc.share(b).tolist() for b in batches],
-                                             num_workers=loader_workers, collate_fn=collate,
-                                             pin_memory=proc.device.type == "cuda", generator=torch.Generator())
-        sums = {"total": 0.0, "seg": 0.0, "cls": 0.0}
-        bar = progress_bar(loader, desc=f"epoch {epoch + 1}/{epochs}", unit="step", disable=not progress)
-        for s, batch in enumerate(bar):
-            schedule.apply(optimizer, epoch, s)
-            counts = torch.zeros(len(batches[s]), dtype=torch.long)
-            counts[proc.rank::proc.world_size] = batch["crop_counts"]
-            keep, crop_count = kept_crops(proc.total(counts), proc, config.max_crops, generator)
-            images, crops, labels = batch["images"], batch["crops"], batch["crop_labels"]
-            if keep is not None:
-                crops, labels = crops[keep], labels[keep]
-            if config.table_augment:  # drawn for the global batch, as the gains below
-                draws = repaint_draws(len(batches[s]), generator).share(proc.share)
-                images = repaint(images, batch["seg_target"], draws)
-            if config.colour_augment:  # drawn for the global batch, so every process draws alike
-                gains = proc.share(colour_gains(len(batches[s]), generator))  # (this process's images, 3)
-                images = relight(images, gains)
-                crop_gains = gains.repeat_interleave(batch["crop_counts"], dim=0)  # each crop its image's
-                crops = relight(crops, crop_gains if keep is None else crop_gains[keep])
-            if config.blur_augment:  # the camera's smear, after the scene's light
-                images = blur(images, blur_draws(len(batches[s]), generator).share(proc.share))
-            with proc.autocast():
-                seg, cls = joint(to_device(images), to_device(batch["seg_target"]), to_device(crops),
-                                 to_device(labels), len(batches[s]) * pixels, crop_count)
-                loss = seg + cls
-            proc.step(loss, optimizer, scaler)
-            parts = dict(zip(sums, proc.total(torch.stack([loss, seg, cls]).detach()).tolist()))
-            for k in sums:
-                sums[k] += parts[k]
-            bar.set_postfix(loss=f"{parts['total']:.3f}", seg=f"{parts['seg']:.3f}", cls=f"{parts['cls']:.3f}")
-        bar.close()
-        record = {"epoch": epoch + 1, **{f"loss_{k}": v / steps_per_epoch for k, v in sums.items()},
-                  "val_foreground_iou": quick_foreground_iou(model, val_set, config.val_images),
-                  "seconds": time.time() - t0}
-        history = history + [record]
-        save(optimizer, "joint", epoch + 1, history)
-        log(f"epoch {epoch + 1}: loss {record['loss_total']:.4f} (seg {record['loss_seg']:.4f}, "
-            f"cls {record['loss_cls']:.4f}), val foreground IoU {record['val_foreground_iou']:.4f}, "
-            f"{record['seconds']:.0f} s")
-    return history
+
+    def step(batch: Batch) -> dict[str, torch.Tensor]:
+        b, size = batch.data, len(batch.indices)
+        counts = torch.zeros(size, dtype=torch.long)
+        counts[proc.rank::proc.world_size] = b["crop_counts"]
+        keep, crop_count = kept_crops(proc.total(counts), proc, config.max_crops, generator)
+        images, crops, labels = b["images"], b["crops"], b["crop_labels"]
+        if keep is not None:
+            crops, labels = crops[keep], labels[keep]
+        if config.table_augment:  # drawn for the global batch, as the gains below
+            images = repaint(images, b["seg_target"], repaint_draws(size, generator).share(proc.share))
+        if config.colour_augment:  # drawn for the global batch, so every process draws alike
+            gains = proc.share(colour_gains(size, generator))  # (this process's images, 3)
+            images = relight(images, gains)
+            crop_gains = gains.repeat_interleave(b["crop_counts"], dim=0)  # each crop its image's
+            crops = relight(crops, crop_gains if keep is None else crop_gains[keep])
+        if config.blur_augment:  # the camera's smear, after the scene's light
+            images = blur(images, blur_draws(size, generator).share(proc.share))
+        with proc.autocast():
+            seg, cls = joint(to_device(images), to_device(b["seg_target"]), to_device(crops), to_device(labels),
+                             size * pixels, crop_count)
+        return {"loss": seg + cls, "seg": seg, "cls": cls}
+
+    return step
+
+
+def classifier_step(run: TrainingRun, colour_augment: bool):
+    """The step of the classifier phase: the mean cross entropy of a batch of crops (uint8),
+    all turned by one random quarter turn, mirrored or not, and with ``colour_augment`` each
+    relit (``relight``), drawn for the global batch from the run's generator."""
+    proc, generator = run.proc, run.generator
+    classifier = proc.parallel(run.model.classifier)
+
+    def step(batch: Batch) -> dict[str, torch.Tensor]:
+        crops, labels = batch.data
+        x = torch.rot90(crops.float().div_(255), int(torch.randint(4, (1,), generator=generator)), dims=(2, 3))
+        if torch.rand(1, generator=generator) < 0.5:
+            x = x.flip(3)
+        if colour_augment:
+            x = relight(x, proc.share(colour_gains(len(batch.indices), generator)))
+        with proc.autocast():  # this process's part of the batch's mean cross entropy
+            return {"loss": F.cross_entropy(classifier(x.to(proc.device)), labels.to(proc.device),
+                                            reduction="sum") / len(batch.indices)}
+
+    return step
 
 
 def cluster_crops(model: GNet, data: str | pathlib.Path, split: str = "train", min_overlap: float = 0.5,
@@ -524,68 +502,9 @@ def cluster_crops(model: GNet, data: str | pathlib.Path, split: str = "train", m
     return torch.stack(crops), torch.tensor(labels)
 
 
-def finetune_classifier(model: GNet, scaler: torch.amp.GradScaler, generator: torch.Generator,
-                        data: str | pathlib.Path, images: int | None, config: ClassifierStageConfig, epochs: int,
-                        ckpt: dict | None, history: list[dict], save: Callable, proc: Process = Process(),
-                        progress: bool = True, log=print, colour_augment: bool = False) -> list[dict]:
-    """The classifier stage (module docstring): ``epochs`` epochs over ``cluster_crops`` of the
-    training split, the SegNet frozen, each checkpointed with ``save``; resumed from ``ckpt`` (a
-    checkpoint of this stage) when given. Every process makes all the crops and takes its share
-    of each batch of them; with ``colour_augment`` each crop of a batch is relit (``relight``).
-    Returns the history with one record per epoch (``classifier_epoch``,
-    ``loss_cls``, ``crop_accuracy`` on the val split's cluster crops, ``seconds``) appended."""
-    optimizer = make_optimizer(model.classifier.parameters(), config.optimizer)
-    done = 0
-    if ckpt is not None:
-        restore(ckpt, model, optimizer, generator, scaler)
-        done, history = ckpt["epoch"], ckpt["history"]
-        log(f"resuming the classifier stage after its epoch {done}")
-    if done >= epochs:
-        return history
-    crops, labels = cluster_crops(model, data, "train", config.min_cluster_overlap, progress, images)
-    try:
-        val_crops, val_labels = cluster_crops(model, data, "val", config.min_cluster_overlap, False, images)
-    except InputError:  # a tiny set may have no val image
-        val_crops, val_labels = crops, labels
-    steps_per_epoch = math.ceil(len(crops) / config.batch_size)
-    schedule = Schedule(config.schedule, config.optimizer.lr, steps_per_epoch, epochs)
-    classifier = proc.parallel(model.classifier)
-    for epoch in range(done, epochs):
-        t0 = time.time()
-        model.classifier.train()
-        order = torch.randperm(len(crops), generator=generator)
-        loss_sum = 0.0
-        bar = progress_bar(range(steps_per_epoch), desc=f"classifier {epoch + 1}/{epochs}", unit="step",
-                           disable=not progress)
-        for s in bar:
-            schedule.apply(optimizer, epoch, s)
-            idx = order[s * config.batch_size:(s + 1) * config.batch_size]
-            mine = proc.share(idx)
-            x = crops[mine].float().div_(255)  # (b, 3, S, S)
-            turns = int(torch.randint(4, (1,), generator=generator))
-            x = torch.rot90(x, turns, dims=(2, 3))
-            if torch.rand(1, generator=generator) < 0.5:
-                x = x.flip(3)
-            if colour_augment:
-                x = relight(x, proc.share(colour_gains(len(idx), generator)))
-            with proc.autocast():  # this process's part of the batch's mean cross entropy
-                loss = F.cross_entropy(classifier(x.to(proc.device)), labels[mine].to(proc.device),
-                                       reduction="sum") / len(idx)
-            proc.step(loss, optimizer, scaler)
-            loss = proc.total(loss.detach()).item()
-            loss_sum += loss
-            bar.set_postfix(loss=f"{loss:.3f}")
-        bar.close()
-        model.classifier.eval()
-        with torch.no_grad():
-            predicted = torch.cat([model.classifier(val_crops[i:i + 256].float().div_(255).to(proc.device))
-                                   .argmax(-1).cpu() for i in range(0, len(val_crops), 256)])
-        record = {"classifier_epoch": epoch + 1, "loss_cls": loss_sum / steps_per_epoch,
-                  "crop_accuracy": float((predicted == val_labels).float().mean()),
-                  "seconds": time.time() - t0}
-        history = history + [record]
-        save(optimizer, "classifier", epoch + 1, history)
-        log(f"classifier epoch {epoch + 1}: loss {record['loss_cls']:.4f}, val crop accuracy "
-            f"{record['crop_accuracy']:.4f} ({len(val_crops)} crops), {record['seconds']:.0f} s")
-    model.eval()
-    return history
+def crop_accuracy(model: GNet, crops: torch.Tensor, labels: torch.Tensor) -> float:
+    """The share of ``crops`` (uint8 (N, 3, S, S)) whose class by ``model``'s classifier is
+    their label."""
+    predicted = torch.cat([model.classifier(crops[i:i + 256].float().div_(255).to(next(model.parameters()).device))
+                           .argmax(-1).cpu() for i in range(0, len(crops), 256)])
+    return float((predicted == labels).float().mean())

@@ -8,7 +8,9 @@
 - ``distributed``: a training run's processes under torchrun (``start_process``, ``Process``,
   ``AllReducedBatchNorm``);
 - ``optim``: the optimisers and learning-rate schedules of the recipes;
-- ``checkpoints``: a run's state after every epoch and its bit-exact resume.
+- ``checkpoints``: a run's state after every epoch and its bit-exact resume;
+- ``fit``: the one training loop (``start_run``, ``Phase``, ``fit``), every network's trainer
+  adding only its step and its evaluation.
 
 Inference (the networks' files, the run-time systems) imports ``devices`` and ``weights`` only.
 """

@@ -5,7 +5,7 @@ puts back the weights, the optimiser and every random state (``rng_state``), so 
 after an epoch and resumed ends with the weights of one never interrupted, bit for bit in one
 CPU process (on CUDA the dropout masks, drawn from the GPU's generator, differ; several
 processes sum in another order). A checkpoint holds nothing of one process's: any number of
-processes resumes it. ``start_run`` makes a one-stage run, fresh or resumed.
+processes resumes it. ``kit.fit`` writes them and resumes from them.
 """
 
 from __future__ import annotations
@@ -13,17 +13,12 @@ from __future__ import annotations
 import os
 import pathlib
 import random
-from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from v2c_drake.errors import InputError
 from v2c_drake.io import atomic_path
-from v2c_drake.kit.devices import seed_everything
-from v2c_drake.kit.distributed import Process
-from v2c_drake.kit.optim import OptimizerConfig, make_optimizer
 from v2c_drake.kit.recipes import field_path, plain, recipe_sha256
 from v2c_drake.kit.weights import describe_error, load_tensors
 
@@ -110,36 +105,6 @@ def restore(ckpt: dict, model: torch.nn.Module, optimizer: torch.optim.Optimizer
     if scaler is not None and scaler.is_enabled() and ckpt["scaler"]:
         scaler.load_state_dict(ckpt["scaler"])
     set_rng_state(ckpt["rng"], generator)
-
-
-@dataclass
-class TrainingState:
-    """A training run's state as ``start_run`` makes it: the network (on its process's device),
-    its optimiser and loss scaler, the run's generator, the epochs done and their history."""
-
-    model: torch.nn.Module
-    optimizer: torch.optim.Optimizer
-    scaler: torch.amp.GradScaler
-    generator: torch.Generator
-    epoch: int
-    history: list
-
-
-def start_run(ckpt_path: pathlib.Path, settings: dict, seed: int, build: Callable[[], torch.nn.Module],
-              optimizer: OptimizerConfig, proc: Process) -> TrainingState:
-    """A one-stage run, fresh or resumed: every random state seeded with ``seed`` before
-    ``build()`` makes the network (``proc.prepare`` puts it on the device), its optimiser and
-    loss scaler; then, when ``ckpt_path`` holds a checkpoint of these ``settings``
-    (``load_checkpoint``), its weights, optimiser, random states and epochs put back."""
-    ckpt = load_checkpoint(ckpt_path, settings)
-    generator = seed_everything(seed)
-    model = proc.prepare(build())
-    run = TrainingState(model, make_optimizer(model.parameters(), optimizer), proc.grad_scaler(), generator,
-                        0, [])
-    if ckpt is not None:
-        restore(ckpt, run.model, run.optimizer, generator, run.scaler)
-        run.epoch, run.history = ckpt["epoch"], ckpt["history"]
-    return run
 
 
 def _first_difference(saved, current, where: str = "") -> str | None:
