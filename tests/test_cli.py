@@ -4,8 +4,7 @@ import json
 
 import pytest
 
-from v2c_drake.apps import bench, cli
-from v2c_drake.synth import demos
+from v2c_drake.apps import bench, cli, run
 
 RUN_SYSTEMS = ("demo_video", "captioner", "command_interpreter", "gnet", "planner", "station")
 
@@ -24,7 +23,7 @@ def test_diagram_is_the_run_diagram_with_the_station_one_box_unless_expanded(
     def no_rendering(*args, **kwargs):
         raise AssertionError("drawing the diagram rendered a demonstration")
 
-    monkeypatch.setattr(demos, "render_demo", no_rendering)
+    monkeypatch.setattr(run, "render_demo", no_rendering)
     out = tmp_path / f"diagram{suffix}"
     argv = ["diagram", str(learned_scenario), "--out", str(out)] + (["--expand"] if expand else [])
     assert cli.main(argv) == 0

@@ -18,7 +18,7 @@ from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.optim import OptimizerConfig
 from v2c_drake.kit.recipes import recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR
-from v2c_drake.synth.demos import generate_demos
+from v2c_drake.apps.demo_data import generate_demos
 
 SEED = 10  # clips 0 and 2 train, clip 1 tests
 

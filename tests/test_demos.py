@@ -14,7 +14,7 @@ from v2c_drake.data.demo_clips import instance_masks, load_split
 from v2c_drake.gnet.colour_mask import colour_mask
 from v2c_drake.errors import InputError
 from v2c_drake.shifts import DEMO_RANGES
-from v2c_drake.synth.demos import generate_demos
+from v2c_drake.apps.demo_data import generate_demos
 from v2c_drake.video import read_video
 
 SEED = 33  # clip 0 puts a block into a cup, clip 1 is a wait clip

@@ -13,7 +13,7 @@ from v2c_drake.detectors.grconvnet import (GRCONVNET_PAPER, HEIGHT_FRACTION, MAP
                                            GRConvNetConfig, GRConvNetDataset, decode_grasps,
                                            grasp_maps, network_input)
 from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners, rectangle_iou, visible_objects
-from v2c_drake.synth.gnet_scenes import generate_dataset
+from v2c_drake.apps.gnet_data import generate_dataset
 
 torch.set_num_threads(1)
 

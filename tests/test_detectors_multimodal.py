@@ -12,7 +12,7 @@ from v2c_drake.detectors.loss_terms import combine
 from v2c_drake.detectors.multimodal import (MULTIMODAL_PAPER, TARGETS, Crop, MultiModalConfig,
                                             MultiModalDataset, MultiModalGrasp, crop_input)
 from v2c_drake.gnet.grasp import Grasp, angle_difference, rectangle_corners, rectangle_iou, visible_objects
-from v2c_drake.synth.gnet_scenes import generate_dataset
+from v2c_drake.apps.gnet_data import generate_dataset
 
 torch.set_num_threads(1)
 

@@ -24,8 +24,8 @@ from v2c_drake.gnet.model import GNetConfig
 from v2c_drake.gnet.segnet import SegNetConfig
 from v2c_drake.kit.optim import OptimizerConfig, ScheduleConfig
 from v2c_drake.kit.recipes import recipe_dict
-from v2c_drake.synth.demos import generate_demos
-from v2c_drake.synth.gnet_scenes import generate_dataset
+from v2c_drake.apps.demo_data import generate_demos
+from v2c_drake.apps.gnet_data import generate_dataset
 
 torch.set_num_threads(1)
 
@@ -130,7 +130,7 @@ def test_two_processes_train_gnet_as_one(tmp_path_factory, tmp_path):
                                     val_images=2, classifier=gnet_train.ClassifierStageConfig(
                                         optimizer=SGD, batch_size=5))
     recipe = gnet_train.GNetRecipe(model=tiny, train=config,
-                                   stages=(gnet_train.Stage("train", (gnet_train.Run(2, 1),)),))
+                                   stages=(gnet_train.Stage("train", (gnet_train.EpochCounts(2, 1),)),))
     write_recipe(tmp_path / "gnet.yaml", recipe)
     gnet_train.train(data, tmp_path / "one" / "g.pt", recipe, progress=False, log=lambda _: None)
     out = torchrun("train", "gnet", "--config", str(tmp_path / "gnet.yaml"), "--data", str(data),

@@ -18,7 +18,7 @@ from v2c_drake.gnet.segnet import SegNetConfig
 from v2c_drake.gnet.train import GNetDataset, JointLoss, collate
 from v2c_drake.labels import CATEGORY_NAMES
 from v2c_drake.parallel import contiguous_parts
-from v2c_drake.synth.gnet_scenes import generate_dataset
+from v2c_drake.apps.gnet_data import generate_dataset
 
 torch.set_num_threads(1)
 

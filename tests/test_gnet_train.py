@@ -20,14 +20,15 @@ from v2c_drake.gnet.classifier import ClassifierConfig
 from v2c_drake.gnet.grasp import visible_objects
 from v2c_drake.gnet.model import GNet, GNetConfig
 from v2c_drake.gnet.segnet import SEGNET_PAPER, SegNetConfig
-from v2c_drake.gnet.train import GNetRecipe, GNetTrainConfig, Run, Stage, kept_crops, override, stage_weights, train
+from v2c_drake.gnet.train import (EpochCounts, GNetRecipe, GNetTrainConfig, Stage, kept_crops, override, stage_weights,
+                                  train)
 from v2c_drake.kit import fit
 from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.distributed import Process
 from v2c_drake.kit.optim import ScheduleConfig
 from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR
-from v2c_drake.synth.gnet_scenes import generate_dataset
+from v2c_drake.apps.gnet_data import generate_dataset
 
 torch.set_num_threads(1)
 
@@ -40,7 +41,7 @@ TINY = GNetConfig(
 QUIET = dict(progress=False, log=lambda _: None)
 
 
-def recipe(*runs: Run, init=None, **train) -> GNetRecipe:
+def recipe(*runs: EpochCounts, init=None, **train) -> GNetRecipe:
     """A one-stage recipe of the tiny networks, a step every two images."""
     config = GNetTrainConfig(**{"batch_size": 2, "schedule": ScheduleConfig("cosine", warmup=1), "val_images": 2,
                                 **train})
@@ -63,10 +64,10 @@ def data(tmp_path_factory):
 def runs(data, tmp_path_factory):
     """A 4-epoch run, and the same run stopped after 2 epochs and then extended to 4."""
     out = tmp_path_factory.mktemp("weights")
-    full = train(data, out / "full.pt", recipe(Run(4)), **QUIET)
-    first = train(data, out / "part.pt", recipe(Run(2)), **QUIET)
+    full = train(data, out / "full.pt", recipe(EpochCounts(4)), **QUIET)
+    first = train(data, out / "part.pt", recipe(EpochCounts(2)), **QUIET)
     messages = []
-    resumed = train(data, out / "part.pt", recipe(Run(4)), progress=False, log=messages.append)
+    resumed = train(data, out / "part.pt", recipe(EpochCounts(4)), progress=False, log=messages.append)
     return out, full, first, resumed, messages
 
 
@@ -91,7 +92,7 @@ def test_resume_continues_from_the_checkpoint(runs):
 def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, augment):
     """Killed after the first joint epoch and again after the first classifier epoch, a run of
     2 + 2 epochs ends with the weights of one never interrupted, bit for bit."""
-    dropout = dataclasses.replace(recipe(Run(2, 2), colour_augment=augment, table_augment=augment,
+    dropout = dataclasses.replace(recipe(EpochCounts(2, 2), colour_augment=augment, table_augment=augment,
                                          blur_augment=augment), model=dataclasses.replace(
         TINY, classifier=dataclasses.replace(TINY.classifier, dropout=0.3)))  # the global RNG matters
     history = train(data, tmp_path / "whole.pt", dropout, **QUIET)
@@ -167,7 +168,7 @@ def test_blur_smears_the_colour_of_the_drawn_images_only():
 @pytest.mark.parametrize("augmentation", ["colour_augment", "table_augment", "blur_augment"])
 def test_augmented_training_differs_and_is_reproducible(data, tmp_path, runs, augmentation):
     _, full, *_ = runs
-    augmented = recipe(Run(4, 1), **{augmentation: True})
+    augmented = recipe(EpochCounts(4, 1), **{augmentation: True})
     first = train(data, tmp_path / "a.pt", augmented, **QUIET)
     train(data, tmp_path / "b.pt", augmented, **QUIET)
     assert same_weights(GNet.load(tmp_path / "a.pt"), GNet.load(tmp_path / "b.pt"))
@@ -175,7 +176,7 @@ def test_augmented_training_differs_and_is_reproducible(data, tmp_path, runs, au
 
 
 def test_loader_workers_read_the_same_batches(data, tmp_path):
-    few_crops = recipe(Run(2), max_crops=3)  # the crops kept are drawn too
+    few_crops = recipe(EpochCounts(2), max_crops=3)  # the crops kept are drawn too
     train(data, tmp_path / "here.pt", few_crops, **QUIET)
     train(data, tmp_path / "workers.pt", few_crops, loader_workers=2, **QUIET)
     assert same_weights(GNet.load(tmp_path / "here.pt"), GNet.load(tmp_path / "workers.pt"))
@@ -199,7 +200,7 @@ def test_processes_keep_the_crops_one_process_keeps():
 
 
 def test_the_paper_segnet_trains_a_step(data, tmp_path):
-    paper = override(recipe(Run(1)), arch="paper")
+    paper = override(recipe(EpochCounts(1)), arch="paper")
     assert (paper.model.segnet.widths, paper.model.segnet.convs_per_stage) == (SEGNET_PAPER.widths,
                                                                                SEGNET_PAPER.convs_per_stage)
     network = dataclasses.replace(paper.model, resolution=(32, 32))  # 2**5 pixels a side: five poolings
@@ -219,12 +220,12 @@ def test_a_checkpoint_of_other_settings_is_refused(runs, data):
     out = runs[0]
     with pytest.raises(InputError, match=r"full.pt.ckpt: a checkpoint of a run with other settings "
                                          r"\(train.seed: 0 in the checkpoint, 1 now\); delete it"):
-        train(data, out / "full.pt", recipe(Run(4), seed=1), **QUIET)
+        train(data, out / "full.pt", recipe(EpochCounts(4), seed=1), **QUIET)
 
 
 def test_weights_and_checkpoints_record_the_recipe(runs):
     out = runs[0]
-    expected = recipe_dict(recipe(Run(4)))
+    expected = recipe_dict(recipe(EpochCounts(4)))
     for path in (out / "full.pt", checkpoint_path(out / "full.pt")):
         saved = torch.load(path, weights_only=True)
         assert saved["recipe"] == expected and saved["recipe_sha256"] == recipe_sha256(expected)
@@ -267,17 +268,17 @@ def test_classifier_stage_tunes_only_the_classifier_and_resumes(runs, data, tmp_
     for suffix in ("", ".ckpt"):  # a copy of the finished 4-epoch run
         (tmp_path / f"stage.pt{suffix}").write_bytes((out / f"full.pt{suffix}").read_bytes())
     before = GNet.load(tmp_path / "stage.pt")
-    history = train(data, tmp_path / "stage.pt", recipe(Run(4, 2)), **QUIET)
+    history = train(data, tmp_path / "stage.pt", recipe(EpochCounts(4, 2)), **QUIET)
     assert [(h["phase"], h["epoch"]) for h in history] == [("joint", 1), ("joint", 2), ("joint", 3), ("joint", 4),
                                                           ("classifier", 1), ("classifier", 2)]
     assert all(0.0 <= h["crop_accuracy"] <= 1.0 for h in history[4:])
     after = GNet.load(tmp_path / "stage.pt")
     assert same_weights(before.segnet, after.segnet) and not same_weights(before.classifier, after.classifier)
     messages = []
-    again = train(data, tmp_path / "stage.pt", recipe(Run(4, 2)), progress=False, log=messages.append)
+    again = train(data, tmp_path / "stage.pt", recipe(EpochCounts(4, 2)), progress=False, log=messages.append)
     assert again == history and any("in phase classifier after epoch 2" in m for m in messages)
     with pytest.raises(InputError, match="its classifier phase has begun, so its 4 joint epochs cannot grow to 5"):
-        train(data, tmp_path / "stage.pt", recipe(Run(5, 2)), **QUIET)
+        train(data, tmp_path / "stage.pt", recipe(EpochCounts(5, 2)), **QUIET)
 
 
 def test_cluster_crops_hold_every_visible_object(runs, data):
@@ -297,11 +298,11 @@ def test_cluster_crops_hold_every_visible_object(runs, data):
 def test_init_fine_tunes_from_given_weights(runs, data, tmp_path):
     out, full = runs[0], runs[1]
     messages = []
-    history = train(data, tmp_path / "tuned.pt", recipe(Run(1), init=str(out / "full.pt")), progress=False,
+    history = train(data, tmp_path / "tuned.pt", recipe(EpochCounts(1), init=str(out / "full.pt")), progress=False,
                     log=messages.append)
     assert any("starting from the weights of" in m for m in messages)
     assert history[0]["loss"] < full[0]["loss"]  # below a random start's first epoch
-    other = dataclasses.replace(recipe(Run(1), init=str(out / "full.pt")), model=GNetConfig(
+    other = dataclasses.replace(recipe(EpochCounts(1), init=str(out / "full.pt")), model=GNetConfig(
         input="rgbd", segnet=dataclasses.replace(TINY.segnet, widths=(8, 16, 16)), classifier=TINY.classifier,
         resolution=TINY.resolution))
     with pytest.raises(InputError, match="differs"):
@@ -309,7 +310,8 @@ def test_init_fine_tunes_from_given_weights(runs, data, tmp_path):
 
 
 def test_stages_start_from_the_stage_before(data, tmp_path):
-    two = dataclasses.replace(recipe(Run(1)), stages=(Stage("first", (Run(1),), images=3), Stage("second", (Run(1, 1),))))
+    two = dataclasses.replace(recipe(EpochCounts(1)), stages=(Stage("first", (EpochCounts(1),), images=3),
+                                                            Stage("second", (EpochCounts(1, 1),))))
     messages = []
     train(data, tmp_path / "g.pt", two, progress=False, log=messages.append)
     first = stage_weights(tmp_path / "g.pt", "first")
@@ -324,7 +326,8 @@ def test_stages_start_from_the_stage_before(data, tmp_path):
 @pytest.mark.parametrize("content", [b"PK\x03\x04 truncated", b"cos\nsystem\n(S'touch pwned'\ntR."],
                          ids=["truncated", "code-carrying pickle"])
 def test_a_later_stage_s_bad_checkpoint_is_refused_before_any_stage_trains(data, tmp_path, content, capsys):
-    two = dataclasses.replace(recipe(Run(1)), stages=(Stage("first", (Run(1),)), Stage("second", (Run(1, 1),))))
+    two = dataclasses.replace(recipe(EpochCounts(1)), stages=(Stage("first", (EpochCounts(1),)),
+                                                            Stage("second", (EpochCounts(1, 1),))))
     out = tmp_path / "g.pt"
     checkpoint_path(out).write_bytes(content)
     with pytest.raises(InputError, match=r"g\.pt\.ckpt: unreadable training checkpoint"):
@@ -339,7 +342,7 @@ def _write_tiny_recipe(path, **changes) -> None:
     import yaml
 
     text = yaml.safe_load((CONFIGS_DIR / "gnet_rgbd.yaml").read_text())
-    text["model"] = recipe_dict(recipe(Run(1)))["model"]
+    text["model"] = recipe_dict(recipe(EpochCounts(1)))["model"]
     text["train"].update(batch_size=2, val_images=2)
     text["stages"] = [{"name": "train", "runs": [{"epochs": 3, "classifier_epochs": 0}]}]
     for key, value in changes.items():

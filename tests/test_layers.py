@@ -2,7 +2,8 @@
 
 import-linter's contracts (pyproject.toml, [tool.importlinter]) check the layers, which name
 every module of v2c_drake, and which algorithm packages stay independent; the algorithms also
-never import Drake's system framework (no ports below `systems/`), which import-linter cannot
+never import Drake's system framework, its simulator or its diagram builders (no ports and no
+diagrams below `systems/`: the renderers of the data sets are apps), which import-linter cannot
 see inside the external pydrake package.
 """
 
@@ -46,13 +47,14 @@ def _imported_modules(path: pathlib.Path) -> set[str]:
     return names
 
 
-def test_algorithms_know_nothing_of_ports():
+def test_algorithms_build_no_diagram_and_know_nothing_of_ports():
     offenders = []
     for path in ALGORITHMS.rglob("*.py"):
         if ALGORITHMS / "apps" in path.parents or path.name == "__main__.py":
             continue
         for module in _imported_modules(path):
-            if module.startswith(("pydrake.systems.framework", "systems")):
+            if module.startswith(("pydrake.systems.framework", "pydrake.systems.analysis", "pydrake.planning",
+                                  "systems")):
                 offenders.append(f"{path.relative_to(REPO)}: {module}")
     assert not offenders, offenders
 

@@ -22,6 +22,7 @@ from v2c_drake.gnet.augment import blur_draws, colour_gains, held_out_table_colo
 from v2c_drake.gnet.model import GNetConfig
 from v2c_drake.planning.grasp_pose import CameraModel, depth_for_height, pixel_to_world, world_to_pixel
 from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
+from v2c_drake.apps import demo_data, gnet_data
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone, training_glove
 
@@ -106,7 +107,7 @@ def small_camera():
 
 
 def _render(small_camera, names=()):
-    batch = gnet_scenes.SceneBatch(gnet_scenes.batch_rng(0, 0), small_camera,
+    batch = gnet_data.SceneBatch(gnet_scenes.batch_rng(0, 0), small_camera,
                                    shifted=S.shift_streams(0, names, 0, 0))
     return batch, batch.render(gnet_scenes.image_rng(0, 1), S.shift_streams(0, names, 1, 1))
 
@@ -150,7 +151,7 @@ def test_clutter_adds_to_the_nominal_arrangement_and_scale_resizes(small_camera,
     assert low <= len(cluttered.objects) <= high
     assert np.array_equal(cluttered.X_WC.GetAsMatrix4(), base.X_WC.GetAsMatrix4())
     scaled, _ = _render(small_camera, ("scale",))
-    assert scaled.pool == batch.pool and set(scaled.scales) <= set(S.ScaleShift().factors)
+    assert scaled.pool.categories == batch.pool.categories and set(scaled.pool.scales) <= set(S.ScaleShift().factors)
 
 
 def test_the_moved_demo_camera_turns_back_to_the_table_it_filmed():
@@ -229,9 +230,9 @@ def test_demo_training_table_and_blur_change_the_pixels_not_the_masks():
     camera = copy.deepcopy(demos.demo_camera())
     camera.width = camera.height = 48
     spec = demos.dataclasses.replace(demos.sample_demo(0, 3, camera), num_frames=4, table_seed=None, blur=None)
-    base = demos.render_demo(spec, camera)
+    base = demo_data.render_demo(spec, camera)
     for change in ({"table_seed": 5}, {"blur": (3, 30.0)}):
-        varied = demos.render_demo(demos.dataclasses.replace(spec, **change), camera)
+        varied = demo_data.render_demo(demos.dataclasses.replace(spec, **change), camera)
         assert np.array_equal(base.first_instances, varied.first_instances), change
         assert np.array_equal(base.last_instances, varied.last_instances), change
         assert not np.array_equal(base.frames, varied.frames), change
@@ -242,8 +243,8 @@ def test_demo_renderer_shifts_change_the_pixels_not_the_masks():
     camera.width = camera.height = 48
     spec = demos.sample_demo(0, 3, camera)
     spec = demos.dataclasses.replace(spec, num_frames=4)
-    base = demos.render_demo(spec, camera)
-    shifted = demos.render_demo(demos.dataclasses.replace(spec, shifts=("table", "noise")), camera)
+    base = demo_data.render_demo(spec, camera)
+    shifted = demo_data.render_demo(demos.dataclasses.replace(spec, shifts=("table", "noise")), camera)
     assert np.array_equal(base.first_instances, shifted.first_instances)
     assert np.array_equal(base.last_instances, shifted.last_instances)
     assert not np.array_equal(base.frames, shifted.frames)
@@ -270,10 +271,10 @@ def test_scenario_shifts_move_the_robot_camera_light_it_and_add_clutter(make_sce
 
 
 def test_a_shifted_set_records_its_shifts_and_training_refuses_it(tmp_path, capsys):
-    gnet_scenes.generate_dataset(tmp_path / "g", 1, seed=3, progress=False, shifts=("noise",))
+    gnet_data.generate_dataset(tmp_path / "g", 1, seed=3, progress=False, shifts=("noise",))
     assert json.loads((tmp_path / "g" / "000000.json").read_text())["shifts"] == ["noise"]
     with pytest.raises(InputError, match="holds a set rendered with shifts noise"):
-        gnet_scenes.generate_dataset(tmp_path / "g", 2, seed=3, progress=False)
+        gnet_data.generate_dataset(tmp_path / "g", 2, seed=3, progress=False)
     (tmp_path / "d" / "clips").mkdir(parents=True)
     (tmp_path / "d" / "clips" / "demo_00000.json").write_text(json.dumps({"shifts": ["hand"]}))
     for command in (f"train gnet --data {tmp_path}/g", f"train cnet --data {tmp_path}/d",

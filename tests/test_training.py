@@ -14,7 +14,7 @@ from v2c_drake.cnet.model import CaptionConfig, CNet, model_config
 from v2c_drake.cnet.train import DEMOS, CaptionRecipe, EncoderRecipe
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.model import GNet
-from v2c_drake.gnet.train import GNetRecipe, Run, Stage, override
+from v2c_drake.gnet.train import GNetRecipe, EpochCounts, Stage, override
 from v2c_drake.kit import checkpoints, devices, distributed, fit, optim, weights
 from v2c_drake.kit.optim import OptimizerConfig, Schedule, ScheduleConfig
 from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256, with_flags
@@ -41,9 +41,9 @@ def test_gnet_rgb_recipe_is_the_rgbd_one_on_rgb_widened_for_the_demonstrations()
     assert rgb.data == rgbd.data and rgb.init is None
     # GNet-RGB masks the demonstrations for CNet: it is also shown other table tops and smears
     assert rgb.train == dataclasses.replace(rgbd.train, table_augment=True, blur_augment=True)
-    assert [(s.name, s.images, s.runs) for s in rgb.stages] == [("train", None, (Run(5, 4),))]
-    assert [(s.name, s.images, s.runs) for s in rgbd.stages] == [("train", None, (Run(10, 4),)),
-                                                                 ("fine_tune", None, (Run(8, 4),))]
+    assert [(s.name, s.images, s.runs) for s in rgb.stages] == [("train", None, (EpochCounts(5, 4),))]
+    assert [(s.name, s.images, s.runs) for s in rgbd.stages] == [("train", None, (EpochCounts(10, 4),)),
+                                                                 ("fine_tune", None, (EpochCounts(8, 4),))]
 
 
 @pytest.mark.parametrize("name, schema", [("gnet_rgbd", GNetRecipe), ("gnet_rgb", GNetRecipe)])
@@ -123,8 +123,9 @@ def test_gnet_override():
     assert not recipe.model.split_by_category
     assert recipe.train.optimizer == OptimizerConfig("sgd", lr=0.05, weight_decay=5e-4, momentum=0.9)
     # every stage's runs get the epoch count; runs then equal to the one before are dropped
-    staged = dataclasses.replace(GNetRecipe(), stages=(Stage("a", (Run(5), Run(15))), Stage("b", (Run(5, 4),)),
-                                                       Stage("c", (Run(6, 3), Run(6, 5)))))
+    staged = dataclasses.replace(GNetRecipe(), stages=(Stage("a", (EpochCounts(5), EpochCounts(15))),
+                                                       Stage("b", (EpochCounts(5, 4),)),
+                                                       Stage("c", (EpochCounts(6, 3), EpochCounts(6, 5)))))
     assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in override(staged, epochs=1).stages] == \
         [[(1, 0)], [(1, 4)], [(1, 3), (1, 5)]]
     assert [[(r.epochs, r.classifier_epochs) for r in s.runs] for s in recipe.stages] == [[(1, 4)], [(1, 4)]]
@@ -349,6 +350,7 @@ def test_a_run_killed_in_either_phase_resumes_bit_exactly(tmp_path, monkeypatch)
         f"resuming {tmp_path / 'killed.ckpt'} in phase head after epoch 1"]
     whole = toy_run(tmp_path / "whole.ckpt")
     toy_fit(whole)  # nothing left to train: the weights of the uninterrupted run's checkpoint
-    assert all(torch.equal(a, b) for a, b in zip(whole.model.state_dict().values(), resumed.model.state_dict().values()))
+    assert all(torch.equal(a, b) for a, b in zip(whole.model.state_dict().values(),
+                                                 resumed.model.state_dict().values()))
     with pytest.raises(InputError, match="its head phase has begun, so its 2 whole epochs cannot grow to 3"):
         toy_fit(toy_run(tmp_path / "whole.ckpt"), epochs=(3, 2))

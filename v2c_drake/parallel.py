@@ -1,6 +1,6 @@
 """Sharded generators in worker processes, so that one `v2c data ...` command uses every core.
 
-Both data generators (``synth.gnet_scenes.generate_dataset``, ``synth.demos.generate_demos``)
+Both data generators (``apps.gnet_data.generate_dataset``, ``apps.demo_data.generate_demos``)
 take ``shard = (i, n)`` and render items i, i + n, i + 2n, ... (each item depends only on the
 seed and its index), so shards together write exactly the files of one run. ``run_workers``
 runs a function once per worker, each call with its own arguments, in a fresh (spawned: Drake's

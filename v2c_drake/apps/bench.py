@@ -94,14 +94,14 @@ def _detector_ms(name: str) -> collections.abc.Callable[[], float]:
 
 def synth_images_per_s() -> float:
     """Synthetic GNet images rendered and written per second, one worker process per core."""
-    from v2c_drake.synth.gnet_scenes import synth_images_per_s as measure
+    from v2c_drake.apps.gnet_data import synth_images_per_s as measure
 
     return measure()
 
 
 def synth_clips_per_s() -> float:
     """Synthetic demonstration clips rendered and written per second, one worker process per core."""
-    from v2c_drake.synth.demos import synth_clips_per_s as measure
+    from v2c_drake.apps.demo_data import synth_clips_per_s as measure
 
     return measure()
 
@@ -115,7 +115,8 @@ def cnet_clip_ms(repeats: int = 3) -> float:
     import numpy as np
 
     from v2c_drake.cnet.inference import VideoCaptioner
-    from v2c_drake.synth.demos import demo_camera, render_demo, sample_demo
+    from v2c_drake.apps.demo_data import render_demo
+    from v2c_drake.synth.demos import demo_camera, sample_demo
 
     camera = demo_camera()
     clip = render_demo(sample_demo(0, 1, camera), camera)

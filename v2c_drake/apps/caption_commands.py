@@ -19,7 +19,7 @@ RANGE_NAMES = ("station", "wide")  # shifts.DEMO_RANGES (which imports pydrake)
 
 def _demos(args: argparse.Namespace) -> None:
     from v2c_drake.parallel import check_workers, parse_shard
-    from v2c_drake.synth.demos import generate_demos
+    from v2c_drake.apps.demo_data import generate_demos
 
     shard, workers = parse_shard(args.shard), check_workers(args.workers)
     summary = generate_demos(args.out, args.clips, args.seed, shard, workers=workers, shifts=args.shift,

@@ -16,7 +16,7 @@ GNET_INPUTS, GNET_ARCHS, GNET_OPTIMIZERS = ("rgbd", "rgb"), ("slim", "paper"), (
 
 def _data(args: argparse.Namespace) -> None:
     from v2c_drake.parallel import check_workers, parse_shard
-    from v2c_drake.synth.gnet_scenes import generate_dataset
+    from v2c_drake.apps.gnet_data import generate_dataset
 
     shard, workers = parse_shard(args.shard), check_workers(args.workers)
     rendered, skipped = generate_dataset(args.out, args.images, args.seed, shard, workers=workers,

@@ -25,6 +25,7 @@ from systems.pick_place_planner import DONE, FAILED
 from systems.station import make_control_plant
 from v2c_drake import labels
 from v2c_drake.apps.contact_sheet import sheet_row, write_sheet
+from v2c_drake.apps.demo_data import render_demo
 from v2c_drake.apps.diagrams import make_imitation_diagram
 from v2c_drake.commands import CommandError, Idle, PickPlace, parse, task_for
 from v2c_drake.io import write_text_atomic
@@ -146,7 +147,7 @@ def demonstration_clip(scenario: Scenario, index: int) -> tuple[np.ndarray, floa
     video = scenario.demonstrations[index].video
     if video:
         return read_video(resolve(video))
-    clip = demos.render_demo(demo_spec_for(scenario, index), scenario.demo_camera)
+    clip = render_demo(demo_spec_for(scenario, index), scenario.demo_camera)
     return clip.frames, float(demos.FPS)
 
 

@@ -90,7 +90,7 @@ def run_step(condition: str, figure: str, size: SuiteSize, work: pathlib.Path, w
     if figure == "gnet":
         from v2c_drake.apps.gnet_eval import evaluate
         from v2c_drake.gnet.model import GNet
-        from v2c_drake.synth.gnet_scenes import generate_dataset
+        from v2c_drake.apps.gnet_data import generate_dataset
 
         folder = work / "data" / f"gnet_{condition}"
         generate_dataset(folder, size.images, data_seed, progress=progress, workers=workers, shifts=shifts)
@@ -107,7 +107,7 @@ def run_step(condition: str, figure: str, size: SuiteSize, work: pathlib.Path, w
         return {k: summary[k] for k in ("success_rate", "trials", "successes", "failures_by_reason")}
     if figure == "caption":
         from v2c_drake.apps.caption_eval import evaluate_captions
-        from v2c_drake.synth.demos import generate_demos
+        from v2c_drake.apps.demo_data import generate_demos
 
         folder = work / "data" / f"demos_{condition}"
         generate_demos(folder, size.clips, data_seed, progress=progress, workers=workers, shifts=shifts)

@@ -24,9 +24,10 @@ Three steps, each resumable:
    and decay took CNet's held-out exact accuracy from 0.928 (constant-rate Adam) to 0.935-0.938.
 
 Both trainers train by ``kit.fit`` (each adding its step, and CNet's its val exact), which
-checkpoints every epoch to ``<out>.ckpt``, and a rerun resumes there, bit-exactly; the checkpoint stays when the run ends, so a rerun with more epochs
-extends it (the schedule stretched). The VDM's object masks come from ``maskers`` (``masker``:
-gnet, GNet-RGB's, or ground_truth, the clips' rendered masks).
+checkpoints every epoch to ``<out>.ckpt``, and a rerun resumes there, bit-exactly; the checkpoint
+stays when the run ends, so a rerun with more epochs extends it (the schedule stretched). The VDM's
+object masks come from ``maskers`` (``masker``: gnet, GNet-RGB's, or ground_truth, the clips'
+rendered masks).
 
 Both run on a device (the CPU, or a GPU with mixed precision) and, under torchrun, in several
 processes, each taking its share of every batch (``kit.distributed.Process``), so that they train the

@@ -8,21 +8,21 @@ trained from scratch, from random weights: the papers start from ImageNet-traine
 trains by AdamW with a warm-up and a cosine (``kit.optim.Schedule``), our choice for random
 weights on two CPU cores (GNet needed Adam there too: ``gnet.train``), not the papers' SGD.
 
-The data: GNet's. The training split's images (the first ``train.images`` of the set, or all)
-and their visible objects' ground-truth rectangles (``gnet.grasp.visible_objects``), each detector
+The data: GNet's. The training split's images (the first ``train.images`` of the set, or all) and
+their visible objects' ground-truth rectangles (``gnet.grasp.visible_objects``), each detector
 seeing them through its own targets: GR-ConvNet's maps (``grconvnet.GRConvNetDataset``),
 Multi-Modal Grasp's crops, one per visible object (``multimodal.MultiModalDataset``), and the
 anchor targets of Hybrid and Multi-Object Grasp (their ``training_pair``). No augmentation (as
 GNet's joint training). Each epoch visits every training example once in an order drawn from the
-run's generator, ``train.batch_size`` examples a step (images; Multi-Modal: crops), the loss
-each network defines (``loss``; the anchor detectors draw their minibatches of references from
-the run's generator too). After each epoch the mean loss of up to ``train.val_images`` val-split
-images (their crops for Multi-Modal; the training images when the set has no val image) in
-eval mode is recorded, and the run's state goes to ``<out>.ckpt`` (the loop is ``kit.fit``'s,
-the detectors adding their step and validation loss), from which a rerun resumes, bit-exactly on the CPU (the weights of a run killed after an epoch
-and resumed are those of one never interrupted). A checkpoint of other settings (anything but
-the epoch count, which may grow: the cosine then stretches) is refused. The weights file
-(``kit.weights.save_weights``) records the recipe.
+run's generator, ``train.batch_size`` examples a step (images; Multi-Modal: crops), the loss each
+network defines (``loss``; the anchor detectors draw their minibatches of references from the run's
+generator too). After each epoch the mean loss of up to ``train.val_images`` val-split images
+(their crops for Multi-Modal; the training images when the set has no val image) in eval mode is
+recorded, and the run's state goes to ``<out>.ckpt`` (the loop is ``kit.fit``'s, the detectors
+adding their step and validation loss), from which a rerun resumes, bit-exactly on the CPU (the
+weights of a run killed after an epoch and resumed are those of one never interrupted). A
+checkpoint of other settings (anything but the epoch count, which may grow: the cosine then
+stretches) is refused. The weights file (``kit.weights.save_weights``) records the recipe.
 
 ``cache`` keeps every example in memory after its first read, floating-point tensors as float16
 (as GNet's cache): later epochs skip the PNG decoding and target making. With

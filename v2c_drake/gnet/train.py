@@ -102,7 +102,7 @@ class ClassifierStageConfig:
 
 @dataclass(frozen=True)
 class GNetTrainConfig:
-    """How a stage trains (its epoch counts are its ``Run``s)."""
+    """How a stage trains (the epochs it trains to are its ``runs``: ``EpochCounts``)."""
 
     batch_size: int = 10  # images per step (the paper's 10)
     optimizer: OptimizerConfig = SHIPPED_ADAM
@@ -122,7 +122,7 @@ class GNetTrainConfig:
 
 
 @dataclass(frozen=True)
-class Run:
+class EpochCounts:
     """Epoch counts a stage trains to, counted from the stage's start."""
 
     epochs: int = 1  # joint epochs (SegNet and classifier)
@@ -137,7 +137,7 @@ class Run:
 @dataclass(frozen=True)
 class Stage:
     name: str = "train"  # also names its weights file when it is not the last stage
-    runs: tuple[Run, ...] = (Run(),)  # each resumes the one before with larger counts
+    runs: tuple[EpochCounts, ...] = (EpochCounts(),)  # each resumes the one before with larger counts
     images: int | None = None  # train on the data set's first N images only (None: all)
 
     def __post_init__(self):
@@ -154,7 +154,7 @@ class GNetRecipe:
                                    split_by_category=True)
     train: GNetTrainConfig = GNetTrainConfig(val_images=100, colour_augment=True)
     init: str | None = None  # GNet weights the first stage starts from (None: random weights)
-    stages: tuple[Stage, ...] = (Stage("train", (Run(10, 4),)), Stage("fine_tune", (Run(8, 4),)))
+    stages: tuple[Stage, ...] = (Stage("train", (EpochCounts(10, 4),)), Stage("fine_tune", (EpochCounts(8, 4),)))
 
     def __post_init__(self):
         names = [s.name for s in self.stages]
@@ -194,9 +194,9 @@ def override(recipe: GNetRecipe, *, input: str | None = None, arch: str | None =
                                init=recipe.init if init is None else init)
 
 
-def _distinct(runs) -> tuple[Run, ...]:
+def _distinct(runs) -> tuple[EpochCounts, ...]:
     """``runs`` without those equal to the one before (they would train nothing)."""
-    kept: list[Run] = []
+    kept: list[EpochCounts] = []
     for run in runs:
         if not kept or run != kept[-1]:
             kept.append(run)
@@ -350,17 +350,17 @@ def train(data: str | pathlib.Path, out: str | pathlib.Path, recipe: GNetRecipe 
     for k, (stage, weights) in enumerate(zip(recipe.stages, stage_outputs)):
         if len(recipe.stages) > 1:
             log(f"stage {k + 1}/{len(recipe.stages)} ({stage.name}): {weights}")
-        for stage_run in stage.runs:
-            history = train_stage(data, weights, recipe, stage, stage_run, init, recorded, proc, loader_workers,
+        for counts in stage.runs:
+            history = train_stage(data, weights, recipe, stage, counts, init, recorded, proc, loader_workers,
                                   progress, log)
         init = weights
     return history
 
 
-def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe, stage: Stage, stage_run: Run,
+def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe, stage: Stage, counts: EpochCounts,
                 init: pathlib.Path | None, recorded: dict, proc: Process = Process(), loader_workers: int = 0,
                 progress: bool = True, log=print) -> list[dict]:
-    """One run of one stage: ``stage_run.epochs`` joint epochs then ``stage_run.classifier_epochs``
+    """One run of one stage: ``counts.epochs`` joint epochs then ``counts.classifier_epochs``
     classifier epochs (``kit.fit`` phases "joint" and "classifier"), resumed from ``out``.ckpt
     when present, the weights written to ``out`` (recording the recipe dict ``recorded``) by the
     main process. ``init``: GNet weights of the same networks to start from instead of random
@@ -376,7 +376,7 @@ def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe,
                 "init": None if init is None else init.name}
     run = start_run(checkpoint_path(out), settings, recorded, config.seed, lambda: GNet(recipe.model), proc, log)
     model = run.model
-    joint = Phase("joint", stage_run.epochs, config.batch_size, config.optimizer, config.schedule)
+    joint = Phase("joint", counts.epochs, config.batch_size, config.optimizer, config.schedule)
     run.resume(joint)
     if run.fresh and init is not None:
         start = GNet.load(init)
@@ -388,7 +388,7 @@ def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe,
         evaluate=lambda: {"val_foreground_iou": quick_foreground_iou(model, val_set, config.val_images)},
         loader_workers=loader_workers, progress=progress, log=log)
     c = config.classifier
-    classifier = Phase("classifier", stage_run.classifier_epochs, c.batch_size, c.optimizer, c.schedule)
+    classifier = Phase("classifier", counts.classifier_epochs, c.batch_size, c.optimizer, c.schedule)
     if run.resume(classifier, model.classifier.parameters()) < classifier.epochs:
         crops, labels = cluster_crops(model, data, "train", c.min_cluster_overlap, progress, stage.images)
         try:

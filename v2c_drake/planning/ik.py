@@ -63,29 +63,27 @@ class ArmIk:
         self.position_tolerance = position_tolerance
         self.orientation_tolerance = orientation_tolerance
         self.cost_weight = cost_weight
-        self._context = control_plant.CreateDefaultContext()
         self._tcp = control_plant.GetFrameByName(TCP_FRAME)
         self._nq = control_plant.num_positions()
         self.lower = control_plant.GetPositionLowerLimits()[:6]
         self.upper = control_plant.GetPositionUpperLimits()[:6]
         self.velocity_limits = control_plant.GetVelocityUpperLimits()[:6]
         # +1 when turning the last wrist joint turns the tcp positively about its own z axis.
-        q_home = control_plant.GetPositions(self._context)[:6]
+        q_home = control_plant.GetDefaultPositions()[:6]
         R_turned = self.tcp_pose(q_home + [0, 0, 0, 0, 0, 0.1]).rotation()
         R = (self.tcp_pose(q_home).rotation().inverse() @ R_turned).matrix()
         self._wrist_sign = 1.0 if math.atan2(R[1, 0], R[0, 0]) > 0 else -1.0
 
     def tcp_pose(self, q: np.ndarray) -> RigidTransform:
         """X_WG of the tcp at UR5 joint angles ``q`` (fingers closed)."""
-        self.plant.SetPositions(self._context, self._full(q))
-        return self.plant.CalcRelativeTransform(self._context, self.plant.world_frame(), self._tcp)
+        context = self._at(q)
+        return self.plant.CalcRelativeTransform(context, self.plant.world_frame(), self._tcp)
 
     def frame_position(self, frame_name: str, point: tuple[float, float, float],
                        q: np.ndarray) -> np.ndarray:
         """p_W (m) of ``point`` fixed in frame ``frame_name`` at joint angles ``q``."""
-        self.plant.SetPositions(self._context, self._full(q))
         frame = self.plant.GetFrameByName(frame_name)
-        return self.plant.CalcPointsPositions(self._context, frame, np.reshape(point, (3, 1)),
+        return self.plant.CalcPointsPositions(self._at(q), frame, np.reshape(point, (3, 1)),
                                               self.plant.world_frame())[:, 0]
 
     def aligned_seed(self, X_WG: RigidTransform, q: np.ndarray) -> np.ndarray:
@@ -150,6 +148,13 @@ class ArmIk:
               and angle_error <= self.orientation_tolerance * 1.01)
         return IkResult(q=q_sol if ok else None, position_error=position_error,
                         angle_error=angle_error)
+
+    def _at(self, q: np.ndarray):
+        """A context of the plant at UR5 joint angles ``q`` (its own: the solver keeps no
+        scratch state, so one ArmIk serves any number of planners; 0.06 ms to make)."""
+        context = self.plant.CreateDefaultContext()
+        self.plant.SetPositions(context, self._full(q))
+        return context
 
     def _full(self, q: np.ndarray) -> np.ndarray:
         full = np.zeros(self._nq)

@@ -4,12 +4,8 @@ Each clip is one seeded draw (``sample_demo(seed, index)``): 3-8 objects of the 
 (repeats allowed, so look-alikes abound) placed on the table by ``scenario.resolve_placements``,
 a command of the grammar, a skin tone, the demo camera's pose jittered by a few cm/deg, random
 directional lights, and, where the ranges give them a probability (the station's are 0), a
-glove, one of GNet's training table tops, a slight motion blur. ``render_demo`` builds the
-scene as a MultibodyPlant + SceneGraph without a robot (table and objects as ``synth.visual_sdf``
-models with their round shapes as coarse meshes, the hand of ``synth.hand``; every body is free
-and posed per frame with ``SetFreeBodyPose``, nothing is simulated) and renders it with
-``QueryObject.RenderColorImage`` from the scenario's ``demo_camera`` at 15 fps, cropped to the
-central square.
+glove, one of GNet's training table tops, a slight motion blur: a ``DemoSpec``, which
+``apps.demo_data.render_demo`` renders from the scenario's ``demo_camera`` at 15 fps.
 
 The demonstration: the hand enters, reaches the object, closes its fingers, carries it on an arc
 to the target (on top of a block, on a plate, inside a cup), opens, and withdraws. About 5% of
@@ -23,23 +19,23 @@ edge (world -y), the ``lefthand`` from its LEFT edge (world +y); its forearm sta
 Object and target of one clip never share a colour (e.g. no apple on red_plate): the paper's
 VDM differences colour masks, and an object on a same-coloured target leaves no trace there.
 
-On disk (``generate_demos``), per clip ``clips/<clip_id>.mp4`` (OpenCV, mp4v), ``.json`` (the
-command, objects, moved object and target, per-frame hand visibility; written last, so its
-presence marks the clip done) and ``_first.png`` / ``_last.png``: instance images of the first
-and last frame (uint8; 0 = table, background or hand, i + 1 = the json's object i). Then
-``train.txt`` / ``val.txt`` / ``test.txt`` in the IIT-V2C format, a 60/10/30 split decided per
-clip from the seed and its index (``data.splits``).
+On disk (``write_demo``, ``apps.demo_data.generate_demos``), per clip ``clips/<clip_id>.mp4``
+(OpenCV, mp4v), ``.json`` (the command, objects, moved object and target, per-frame hand
+visibility; written last, so its presence marks the clip done) and ``_first.png`` / ``_last.png``:
+instance images of the first and last frame (uint8; 0 = table, background or hand, i + 1 = the
+json's object i). Then ``train.txt`` / ``val.txt`` / ``test.txt`` in the IIT-V2C format, a 60/10/30
+split decided per clip from the seed and its index (``data.splits``).
 
 The ranges are ``shifts.DEMO_RANGES[ranges]``'s (their demo_*, table_*, glove_* and skin_* fields):
-"station" (``shifts.TRAINING``, the default; every evaluation set) or "wide" (``shifts.WIDE_DEMOS``,
-the caption networks' second training set), recorded in each clip's json when not the station's. Held-out
-shifts (``shifts.SHIFTS`` that reach "caption"; ``generate_demos(shifts=...)``, recorded in each
-clip's json) draw from their own streams (``shifts.shift_rng(seed, name, 2, index)`` for the
-clip's draws, ``(..., 3, index)`` for the renderer's) after every nominal draw, and replace only
-what they name: ``demo_camera`` the camera pose (instead of the jitter), ``lighting`` the
-lights, ``speed`` the duration (so the frame count), ``hand`` the skin colour (a glove),
-``table`` the table top (a held-out texture), ``noise`` blurs every frame along one direction
-(instead of the clip's training blur).
+"station" (``shifts.TRAINING``, the default; every evaluation set) or "wide"
+(``shifts.WIDE_DEMOS``, the caption networks' second training set), recorded in each clip's json
+when not the station's. Held-out shifts (``shifts.SHIFTS`` that reach "caption";
+``apps.demo_data.generate_demos(shifts=...)``, recorded in each clip's json) draw from their own
+streams (``shifts.shift_rng(seed, name, 2, index)`` for the clip's draws, ``(..., 3, index)`` for
+the renderer's) after every nominal draw, and replace only what they name: ``demo_camera`` the
+camera pose (instead of the jitter), ``lighting`` the lights, ``speed`` the duration (so the frame
+count), ``hand`` the skin colour (a glove), ``table`` the table top (a held-out texture), ``noise``
+blurs every frame along one direction (instead of the clip's training blur).
 """
 
 from __future__ import annotations
@@ -48,15 +44,10 @@ import dataclasses
 import json
 import math
 import pathlib
-import tempfile
-import time
 
 import cv2
 import numpy as np
-from pydrake.geometry import LightParameter, MakeRenderEngineVtk, RenderEngineVtkParams, Rgba
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.parsing import Parser
-from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.sensors import CameraConfig
 
 from v2c_drake import labels
@@ -65,17 +56,12 @@ from v2c_drake.data.iit_v2c import Clip, write_annotations
 from v2c_drake.data.splits import DEMOS_STREAM, SPLIT_NAMES, split_of
 from v2c_drake.errors import InputError
 from v2c_drake.io import write_bytes_atomic, write_text_atomic
-from v2c_drake.parallel import default_workers, run_workers, worker_shards
 from v2c_drake.paths import DEFAULT_SCENARIO
-from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (ObjectConfig, ObjectPlacement, PlacementRegion, Scenario,
                                 load_scenario, resolve_placements)
-from v2c_drake.shifts import (DEMO_RANGES, TRAINING, DemoCameraShift, check_same_shifts, check_shifts, first_record,
-                              glove_colour, held_out, intensity_factor, line_blur, motion_blur, moved_camera,
-                              shift_streams, side_light)
-from v2c_drake.synth.gnet_scenes import add_table_top, held_out_table_texture, training_table_top
-from v2c_drake.synth.hand import Hand, add_hand, hand_body_poses, skin_tone, training_glove
-from v2c_drake.synth.visual_sdf import TABLE, object_sdf, visual_sdf
+from v2c_drake.shifts import (DEMO_RANGES, TRAINING, DemoCameraShift, first_record, glove_colour, held_out,
+                              intensity_factor, moved_camera, shift_streams, side_light)
+from v2c_drake.synth.hand import Hand, skin_tone, training_glove
 from v2c_drake.video import write_video
 
 FPS = 15
@@ -87,7 +73,7 @@ ENTRY_Y = 0.80  # |world y| (m) of the palm where the hand enters and leaves, ou
 
 @dataclasses.dataclass(frozen=True)
 class DemoSpec:
-    """Everything random about one clip; ``render_demo`` turns it into frames."""
+    """Everything random about one clip; ``apps.demo_data.render_demo`` turns it into frames."""
 
     clip_id: str
     seed: int
@@ -297,7 +283,7 @@ def demo_keyframes(spec: DemoSpec, hand: Hand) -> tuple[list[_Key], RigidTransfo
     return keys, X_PO, X_WO1
 
 
-def _interpolate(keys: list[_Key], s: float) -> tuple[RigidTransform, float, bool, bool]:
+def interpolate_keys(keys: list[_Key], s: float) -> tuple[RigidTransform, float, bool, bool]:
     """Palm pose, closure, whether the object is held now, and whether it has been released."""
     for i, (k0, k1) in enumerate(zip(keys, keys[1:])):
         if s <= k1.t:
@@ -332,95 +318,7 @@ def demo_camera() -> CameraConfig:
     return load_scenario(DEFAULT_SCENARIO).demo_camera
 
 
-def _square(image: np.ndarray) -> np.ndarray:
-    h, w = image.shape[:2]
-    s = min(h, w)
-    return image[(h - s) // 2:(h - s) // 2 + s, (w - s) // 2:(w - s) // 2 + s]
-
-
-def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
-    """Builds the demo scene of ``spec`` and renders its frames (see the module docstring)."""
-    renderer_shifts = shift_streams(spec.seed, tuple(n for n in spec.shifts if n in ("table", "noise")),
-                                    3, spec.index)
-    builder = RobotDiagramBuilder(time_step=0.0)  # a plant and SceneGraph, no ports
-    plant, scene_graph = builder.plant(), builder.scene_graph()
-    lights = [LightParameter(type="directional", frame="world", direction=list(d), intensity=i,
-                             color=Rgba(*rgb, 1.0)) for d, i, rgb in spec.lights]
-    scene_graph.AddRenderer(camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams(
-        lights=lights, default_clear_color=list(camera.background.rgba[:3]))))
-    parser = Parser(plant)
-    with tempfile.TemporaryDirectory(prefix="v2c_demo_") as folder:
-        if "table" in renderer_shifts:
-            texture = held_out_table_texture(renderer_shifts["table"])
-            add_table_top(plant, texture.reshape(-1, 3).mean(axis=0) / 255.0, texture, pathlib.Path(folder))
-        elif spec.table_seed is not None:
-            add_table_top(plant, *training_table_top(np.random.default_rng(spec.table_seed)), pathlib.Path(folder))
-        else:
-            (table,) = parser.AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
-            plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
-        clip = _render_frames(spec, camera, builder, parser)
-    if "noise" in renderer_shifts:
-        clip.frames = motion_blur(clip.frames, renderer_shifts["noise"])
-    elif spec.blur is not None:
-        clip.frames = line_blur(clip.frames, *spec.blur)
-    return clip
-
-
-def _render_frames(spec: DemoSpec, camera: CameraConfig, builder: RobotDiagramBuilder,
-                   parser: Parser) -> DemoClip:
-    """The objects and the hand added to ``builder``'s plant (the table already in it), and the
-    clip's frames rendered."""
-    plant, scene_graph = builder.plant(), builder.scene_graph()
-    bodies = []
-    for placement in spec.placements:
-        (instance,) = parser.AddModelsFromString(object_sdf(placement.category, placement.name, coarse=True), "sdf")
-        bodies.append(plant.GetBodyByName("body", instance))
-    hand = add_hand(plant, np.array(spec.skin_rgba), right=spec.hand == "righthand")
-    plant.Finalize()
-    diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    sg_context = scene_graph.GetMyContextFromRoot(context)
-    rest = {}
-    for placement, body in zip(spec.placements, bodies):
-        rest[placement.name] = RigidTransform(RotationMatrix.MakeZRotation(placement.yaw),
-                                              [placement.x, placement.y, 0.0])
-        plant.SetFreeBodyPose(plant_context, body, rest[placement.name])
-    label_to_instance = np.zeros(plant.num_bodies() + 1, np.uint8)
-    for i, body in enumerate(bodies):
-        label_to_instance[int(body.index())] = i + 1
-    moved_body = bodies[[p.name for p in spec.placements].index(spec.moved)] if spec.moved else None
-
-    color_camera, _ = camera.MakeCameras()
-    world = scene_graph.world_frame_id()
-    keys, X_PO, X_WO1 = demo_keyframes(spec, hand)
-    intr = color_camera.core().intrinsics()
-    X_CW = spec.X_WC.inverse()
-    n, side = spec.num_frames, min(intr.width(), intr.height())
-    frames = np.empty((n, side, side, 3), np.uint8)  # filled in place: no copy of the clip at the end
-    visible = []
-    first = last = None
-    for i in range(n):
-        X_WP, closure, holding, released = _interpolate(keys, i / (n - 1))
-        poses = hand_body_poses(hand, X_WP, closure)
-        for name, X in poses.items():
-            plant.SetFreeBodyPose(plant_context, hand.bodies[name], X)
-        if moved_body is not None:
-            X_WO = X_WP @ X_PO if holding else (X_WO1 if released else rest[spec.moved])
-            plant.SetFreeBodyPose(plant_context, moved_body, X_WO)
-        query = scene_graph.get_query_output_port().Eval(sg_context)
-        rgb = query.RenderColorImage(color_camera, world, spec.X_WC).data[:, :, :3]
-        frames[i] = _square(rgb)
-        if i in (0, n - 1):
-            label = query.RenderLabelImage(color_camera, world, spec.X_WC).data[:, :, 0]
-            label = np.where((label >= 0) & (label < len(label_to_instance)), label, 0)
-            inst = _square(label_to_instance[label])
-            first, last = (inst, last) if i == 0 else (first, inst)
-        visible.append(_in_view(poses, X_CW, intr))
-    return DemoClip(spec, frames, first, last, visible)
-
-
-def _in_view(poses: dict[str, RigidTransform], X_CW: RigidTransform, intr) -> bool:
+def hand_in_view(poses: dict[str, RigidTransform], X_CW: RigidTransform, intr) -> bool:
     """Whether the palm or a fingertip projects inside the camera image."""
     for name in ("palm", "middle_2", "thumb_2"):
         p_C = X_CW @ poses[name].translation()
@@ -496,63 +394,3 @@ def write_split_annotations(out: pathlib.Path, num_clips: int, seed: int) -> dic
     for name, clips in splits.items():
         write_annotations(out / f"{name}.txt", clips)
     return {name: len(clips) for name, clips in splits.items()}
-
-
-@dataclasses.dataclass
-class GenerationSummary:
-    rendered: int
-    skipped: int
-    wall_s: float
-    splits: dict[str, int]
-
-    @property
-    def clips_per_s(self) -> float:
-        return self.rendered / self.wall_s if self.wall_s > 0 else 0.0
-
-
-def generate_demos(out: str | pathlib.Path, num_clips: int, seed: int,
-                   shard: tuple[int, int] = (0, 1), progress: bool = True, workers: int = 1,
-                   annotate: bool = True, shifts: tuple[str, ...] = (), ranges: str = "station") -> GenerationSummary:
-    """Renders clips ``index = shard_i, shard_i + n, ...`` below ``num_clips`` into ``out``,
-    skipping finished ones, then (``annotate``) rebuilds train.txt/val.txt/test.txt from all clips
-    present. Clip ``index`` depends only on (seed, index), so shards together equal one run;
-    ``workers`` > 1 splits the shard among that many processes (``v2c_drake.parallel``).
-    ``shifts``: held-out shift names reaching "caption" (``v2c_drake.shifts``); a folder holding
-    clips of other shifts is refused (InputError). ``ranges``: a name of ``shifts.DEMO_RANGES``; a
-    folder holding clips of other ranges is refused too."""
-    if num_clips < 1:
-        raise InputError(f"--clips {num_clips}: expected at least 1")
-    if ranges not in DEMO_RANGES:
-        raise InputError(f"--ranges {ranges}: allowed {', '.join(DEMO_RANGES)}")
-    shifts = check_shifts(shifts, "--shift", applies_to="caption")
-    out = pathlib.Path(out)
-    check_same_shifts(out, shifts)
-    check_same_ranges(out, ranges)
-    start = time.perf_counter()
-    workers = min(workers, len(range(shard[0], num_clips, shard[1])))  # no more than the clips
-    if workers > 1:
-        parts = run_workers(generate_demos, [{"shard": s} for s in worker_shards(shard, workers)],
-                            out=out, num_clips=num_clips, seed=seed, progress=progress, annotate=False,
-                            shifts=shifts, ranges=ranges)
-        rendered, skipped = sum(p.rendered for p in parts), sum(p.skipped for p in parts)
-    else:
-        camera = demo_camera()
-        indices = range(shard[0], num_clips, shard[1])
-        todo = [i for i in indices if not (out / "clips" / f"demo_{i:05d}.json").is_file()]
-        for index in progress_bar(todo, desc="demos", unit="clip", disable=not progress):
-            write_demo(out, render_demo(sample_demo(seed, index, camera, shifts, ranges), camera))
-        rendered, skipped = len(todo), len(indices) - len(todo)
-    wall = time.perf_counter() - start
-    splits = write_split_annotations(out, num_clips, seed) if annotate else {}
-    return GenerationSummary(rendered, skipped, wall, splits)
-
-
-def synth_clips_per_s(num_clips: int = 12, workers: int | None = None) -> float:
-    """Benchmark: demo clips rendered and written per second by ``generate_demos`` with
-    ``workers`` processes (default: one per core) as `v2c data demos` runs it, into a temp dir,
-    the workers' start-up included."""
-
-    with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        generate_demos(tmp, num_clips, seed=1, progress=False, workers=workers or default_workers())
-        return num_clips / (time.perf_counter() - start)

@@ -1,7 +1,8 @@
 """Synthetic RGBD table scenes for GNet, as the robot camera sees them, rendered fast.
 
-Speed comes from building one MultibodyPlant + SceneGraph per *batch* of images rather than a
-diagram per image. A batch (``SceneBatch``) holds:
+What is drawn, and the files (``write_example``); ``apps.gnet_data`` renders it. Speed comes
+from building one MultibodyPlant + SceneGraph per *batch* of images rather than a diagram per
+image. A batch (``apps.gnet_data.SceneBatch``) holds:
 
 - a pool of objects: every category of labels.py once, and ``POOL_EXTRA`` random categories a
   second time. Each pool object is uniformly scaled by its own factor in [0.9, 1.1] (object size
@@ -15,14 +16,14 @@ diagram per image. A batch (``SceneBatch``) holds:
   headlight), plus 0-2 directional world lights of random direction, colour and intensity, and
   shadows on or off.
 
-For each image (``SceneBatch.render``) a subset of 3-10 pool objects (about 7) is posed
-kinematically with ``SetFreeBodyPose`` on the plant's context (no simulation) at random
-non-overlapping poses in the table region the camera sees (``REGION_X``, ``REGION_Y`` bound each
-footprint), including touching neighbours: fruit resting on a plate (on its base, z =
-``PLATE_BASE``) or in a cup (on its floor, z = ``CUP_FLOOR``), and a block flush against a block
-of another category. The others are parked far outside the view. The camera (the scenario's
-``robot_camera``: 480x360, fov_y 45 deg, at (0.52, 0, 0.85) looking down) is jittered by up to
-3 cm and 3 degrees per image, and colour, depth and label images are rendered directly with
+For each image (``ObjectPool.arrange``, then ``SceneBatch.render``) a subset of 3-10 pool objects
+(about 7) is posed kinematically with ``SetFreeBodyPose`` on the plant's context (no simulation) at
+random non-overlapping poses in the table region the camera sees (``REGION_X``, ``REGION_Y`` bound
+each footprint), including touching neighbours: fruit resting on a plate (on its base, z =
+``PLATE_BASE``) or in a cup (on its floor, z = ``CUP_FLOOR``), and a block flush against a block of
+another category. The others are parked far outside the view. The camera (the scenario's
+``robot_camera``: 480x360, fov_y 45 deg, at (0.52, 0, 0.85) looking down) is jittered by up to 3 cm
+and 3 degrees per image, and colour, depth and label images are rendered directly with
 ``QueryObject.RenderColorImage`` / ``RenderDepthImage`` / ``RenderLabelImage``.
 
 The depth image then gets Kinect-like noise (Gaussian, sigma(z) = 1.2 mm + 1.9 mm/m^2 (z -
@@ -34,12 +35,13 @@ All randomness flows from numpy Generators: ``batch_rng(seed, b)`` for batch b a
 ``image_rng(seed, i)`` for image i, so any image can be re-rendered alone (shards are identical
 to a single run). The ranges are ``shifts.TRAINING``'s.
 
-Held-out shifts (``shifts.SHIFTS``; ``generate_dataset(shifts=...)``) draw from their own
-streams (``shifts.shift_rng(seed, name, 0, b)`` per batch, ``(..., 1, i)`` per image) after every
-nominal draw is made, and replace only what they name: ``camera`` the camera pose (instead of
-the jitter), ``lighting`` the lights, ``table`` the table top (a held-out texture family and
-colour), ``scale`` the pool's size factors (the arrangement then follows the sizes), ``clutter``
-adds objects to the nominal arrangement up to 11-14, ``noise`` the depth and colour noise.
+Held-out shifts (``shifts.SHIFTS``; ``apps.gnet_data.generate_dataset(shifts=...)``) draw from
+their own streams (``shifts.shift_rng(seed, name, 0, b)`` per batch, ``(..., 1, i)`` per image)
+after every nominal draw is made, and replace only what they name: ``camera`` the camera pose
+(instead of the jitter), ``lighting`` the lights, ``table`` the table top (a held-out texture
+family and colour), ``scale`` the pool's size factors (the arrangement then follows the sizes),
+``clutter`` adds objects to the nominal arrangement up to 11-14, ``noise`` the depth and colour
+noise.
 """
 
 from __future__ import annotations
@@ -47,31 +49,22 @@ from __future__ import annotations
 import json
 import math
 import pathlib
-import tempfile
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from pydrake.geometry import (Box, GeometryInstance, IllustrationProperties, LightParameter,
-                              MakeRenderEngineVtk, PerceptionProperties, RenderEngineVtkParams,
-                              Rgba)
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.parsing import Parser
-from pydrake.planning import RobotDiagramBuilder
+from pydrake.geometry import Box, GeometryInstance, IllustrationProperties, PerceptionProperties, Rgba
+from pydrake.math import RigidTransform
 from pydrake.systems.sensors import CameraConfig
 
 from v2c_drake import labels
-from v2c_drake.data.gnet_dataset import image_split, is_complete, stem
+from v2c_drake.data.gnet_dataset import image_split, stem
 from v2c_drake.gnet.colour_mask import mask_box
-from v2c_drake.gnet.grasp import Grasp, grasps_from_instance_image
+from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.io import atomic_path, write_text_atomic
-from v2c_drake.parallel import contiguous_parts, default_workers, run_workers
 from v2c_drake.paths import DEFAULT_SCENARIO
-from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import TABLE_X, TABLE_Y, load_scenario
-from v2c_drake.shifts import (TRAINING, CameraShift, ClutterShift, NoiseShift, TableShift, check_same_shifts,
-                              check_shifts, held_out, held_out_lights, moved_camera, shift_streams)
-from v2c_drake.synth.visual_sdf import object_sdf
+from v2c_drake.shifts import TRAINING, ClutterShift, NoiseShift, TableShift, held_out
 
 POOL_EXTRA = 5  # categories present twice in a batch's pool
 REGION_X = (0.24, 0.80)  # metres: every object's footprint lies inside this table region, which
@@ -216,93 +209,31 @@ def add_table_top(plant, colour: np.ndarray, texture: np.ndarray | None, folder:
     plant.RegisterVisualGeometry(plant.world_body(), instance)
 
 
-class SceneBatch:
-    """One plant + SceneGraph + renderer holding a batch's object pool, table and lights.
+class ObjectPool:
+    """A batch's objects (the module docstring): ``categories``, every category once and
+    ``POOL_EXTRA`` of them twice, and each one's size factor ``scales``, drawn from the batch's
+    stream ``rng`` (``batch_rng``); ``shifted``: shift name -> its batch stream for the batch's
+    held-out ``scale`` shift. ``arrange`` draws an image's arrangement of them."""
 
-    ``SceneBatch(rng)`` draws the batch's randomness from ``rng`` (use ``batch_rng``);
-    ``render(rng)`` renders one image from an image's stream (use ``image_rng``). ``shifted``:
-    shift name -> its batch stream (``shifts.shift_streams(seed, names, 0, batch)``) for the
-    batch's held-out shifts (``scale``, ``lighting``, ``table``).
-    """
-
-    def __init__(self, rng: np.random.Generator, camera: CameraConfig | None = None,
-                 shifted: dict[str, np.random.Generator] | None = None):
+    def __init__(self, rng: np.random.Generator, shifted: dict[str, np.random.Generator] | None = None):
         shifted = shifted or {}
-        camera = robot_camera_config() if camera is None else camera
-        self._color_camera, self._depth_camera = camera.MakeCameras()
-        self._X_WC0 = camera.X_PB.GetDeterministicValue() @ camera.X_BC.GetDeterministicValue()
-        self._tmp = tempfile.TemporaryDirectory(prefix="v2c_gnet_")
-
         names = list(labels.CATEGORY_NAMES)
         names += list(rng.choice(labels.CATEGORY_NAMES, POOL_EXTRA, replace=False))
-        self.pool = names  # category of each pool body
+        self.categories = names  # category of each pool object
         self.scales = rng.uniform(*TRAINING.object_scale, len(names))
         if "scale" in shifted:
             self.scales = shifted["scale"].choice(held_out("scale").factors, len(names))
 
-        builder = RobotDiagramBuilder(time_step=0.0)  # a plant and SceneGraph, no ports
-        plant, scene_graph = builder.plant(), builder.scene_graph()
-        scene_graph.AddRenderer(self._color_camera.core().renderer_name(),
-                                MakeRenderEngineVtk(self._render_params(rng, camera, shifted.get("lighting"))))
-        parser = Parser(plant)
-        self._bodies = []
-        for k, (name, s) in enumerate(zip(names, self.scales)):
-            model = parser.AddModelsFromString(object_sdf(name, f"pool_{k}", float(s)), "sdf")[0]
-            self._bodies.append(plant.GetBodyByName("body", model))
-        self._add_table(plant, rng, shifted.get("table"))
-        plant.Finalize()
-        self._label_of_body = {int(b.index()): k for k, b in enumerate(self._bodies)}
-        diagram = builder.Build()
-        self._plant, self._scene_graph = plant, scene_graph
-        self._context = diagram.CreateDefaultContext()
-        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
-        self._sg_context = scene_graph.GetMyContextFromRoot(self._context)
-        self._world = scene_graph.world_frame_id()
-        self._diagram = diagram
-        intr = self._color_camera.core().intrinsics()
-        self._noise = rng.standard_normal((intr.height(), intr.width(), 3), dtype=np.float32)
-
-    def _render_params(self, rng: np.random.Generator, camera: CameraConfig,
-                       lighting: np.random.Generator | None) -> RenderEngineVtkParams:
-        """The renderer's lights (``TRAINING``'s; ``lighting``: the held-out stream) and shadows."""
-        t = TRAINING
-        params = RenderEngineVtkParams()
-        params.default_clear_color = camera.background.rgba[:3]
-        warm = lambda: Rgba(*np.clip(rng.normal(1.0, 0.06, 3), t.gnet_light_colour_min, 1.0), 1.0)
-        lights = [LightParameter(type="directional", frame="camera", color=warm(),
-                                 intensity=float(rng.uniform(*t.gnet_headlight_intensity)), direction=[0, 0, 1])]
-        for _ in range(int(rng.integers(t.gnet_world_lights[0], t.gnet_world_lights[1] + 1))):
-            sigma = t.gnet_world_light_slope_sigma
-            d = np.array([rng.normal(0, sigma), rng.normal(0, sigma), -1.0])
-            lights.append(LightParameter(type="directional", frame="world", color=warm(),
-                                         intensity=float(rng.uniform(*t.gnet_world_light_intensity)),
-                                         direction=(d / np.linalg.norm(d)).tolist()))
-        params.lights = lights
-        params.cast_shadows = bool(rng.random() < t.gnet_shadow_probability) and len(lights) > 1
-        if lighting is not None:  # (without shadows: a low light's shadow map leaves artefacts)
-            params.lights = held_out_lights(lighting, lights, [t.gnet_headlight_intensity] +
-                                            [t.gnet_world_light_intensity] * (len(lights) - 1))
-            params.cast_shadows = False
-        return params
-
-    def _add_table(self, plant, rng: np.random.Generator, table: np.random.Generator | None) -> None:
-        """The table top: ``TRAINING``'s colour and texture, or (``table``: the held-out stream,
-        drawn after the nominal draws) a held-out texture."""
-        base, texture = training_table_top(rng)
-        if table is not None:
-            texture = held_out_table_texture(table)
-        add_table_top(plant, base, texture, pathlib.Path(self._tmp.name))
-
     def radius(self, k: int) -> float:
         """Footprint radius (m) of pool object ``k`` at its batch's scale."""
-        return labels.category(self.pool[k]).footprint_radius * float(self.scales[k])
+        return labels.category(self.categories[k]).footprint_radius * float(self.scales[k])
 
     def arrange(self, rng: np.random.Generator, clutter: np.random.Generator | None = None) -> list[PlacedObject]:
         """A random arrangement of 3-10 pool objects (see the module docstring); ``clutter`` (the
         held-out stream) then adds pool objects, from its own draws, until 11-14 are placed."""
         low, high = TRAINING.objects_per_image
         n = int(rng.integers(low, high + 1))
-        order = [int(k) for k in rng.permutation(len(self.pool))]
+        order = [int(k) for k in rng.permutation(len(self.categories))]
         placed: list[PlacedObject] = []
         table_footprints: list[tuple[float, float, float]] = []  # (x, y, r) standing on the table
         occupied: set[int] = set()  # instances that already carry something
@@ -314,7 +245,7 @@ class SceneBatch:
                        for j, (fx, fy, fr) in enumerate(table_footprints) if j not in skip)
 
         def place(k: int, rng: np.random.Generator, touching_probability: float) -> None:
-            cat = labels.category(self.pool[k])
+            cat = labels.category(self.categories[k])
             r, s = self.radius(k), float(self.scales[k])
             instance = len(placed) + 1
             pose = None
@@ -381,52 +312,6 @@ class SceneBatch:
                 if free(x, y, r, skip=skip):
                     return (x, y, 0.0, base.yaw + rng.uniform(-0.05, 0.05), 0)
         return None
-
-    def render(self, rng: np.random.Generator,
-               shifted: dict[str, np.random.Generator] | None = None) -> RenderedImage:
-        """Arranges a random subset of the pool, jitters the camera and renders one image;
-        ``shifted``: shift name -> its image stream for the image's held-out shifts
-        (``camera``, ``clutter``, ``noise``)."""
-        shifted = shifted or {}
-        objects = self.arrange(rng, shifted.get("clutter"))
-        used = {p.pool_index: p for p in objects}
-        for k, body in enumerate(self._bodies):
-            p = used.get(k)
-            X_WO = (RigidTransform(RotationMatrix.MakeZRotation(p.yaw), p.xyz) if p is not None
-                    else RigidTransform([PARK_X + 0.5 * k, 0.0, 0.0]))
-            self._plant.SetFreeBodyPose(self._plant_context, body, X_WO)
-        jitter_deg, jitter_m = TRAINING.robot_camera_jitter_deg, TRAINING.robot_camera_jitter_m
-        jitter = RigidTransform(RollPitchYaw(np.radians(rng.uniform(-jitter_deg, jitter_deg, 3))),
-                                np.zeros(3))
-        X_WC = RigidTransform(rng.uniform(-jitter_m, jitter_m, 3)) @ self._X_WC0 @ jitter
-        if "camera" in shifted:
-            X_WC = moved_camera(shifted["camera"], self._X_WC0, CameraShift())
-        query = self._scene_graph.get_query_output_port().Eval(self._sg_context)
-        rgb = query.RenderColorImage(self._color_camera, self._world, X_WC).data[..., :3]
-        depth = query.RenderDepthImage(self._depth_camera, self._world, X_WC).data[..., 0]
-        label = query.RenderLabelImage(self._color_camera, self._world, X_WC).data[..., 0]
-
-        lut = np.zeros(1 << 16, np.uint16)  # render label (a body index) -> instance id
-        for body_index, k in self._label_of_body.items():
-            if k in used:
-                lut[body_index] = used[k].instance
-        instances = lut[label.astype(np.int64) & 0xFFFF]
-        class_of = np.zeros(len(objects) + 1, np.uint8)
-        for p in objects:
-            class_of[p.instance] = labels.category(p.category).class_index
-        intr = self._color_camera.core().intrinsics()
-        return RenderedImage(
-            rgb=sensor_rgb(rgb, rng, self._noise, shifted.get("noise")),
-            depth=kinect_depth(depth, rng, shifted.get("noise")),
-            instances=instances,
-            classes=class_of[instances],
-            objects=objects,
-            X_WC=X_WC,
-            intrinsics=dict(width=intr.width(), height=intr.height(), fx=intr.focal_x(),
-                            fy=intr.focal_y(), cx=intr.center_x(), cy=intr.center_y()),
-            grasps=grasps_from_instance_image(instances, {p.instance: p.category for p in objects}),
-        )
-
 
 def sensor_rgb(rgb: np.ndarray, rng: np.random.Generator, noise: np.ndarray,
                held_out: np.random.Generator | None = None) -> np.ndarray:
@@ -528,57 +413,3 @@ def write_example(root: pathlib.Path, index: int, seed: int, image, shifts: tupl
     if shifts:
         record["shifts"] = list(shifts)
     write_text_atomic(s.with_suffix(".json"), json.dumps(record, indent=1) + "\n")
-
-
-def generate_dataset(out: str | pathlib.Path, images: int, seed: int = 0, shard: tuple[int, int] = (0, 1),
-                     batch_size: int = BATCH_SIZE, progress: bool = True, workers: int = 1,
-                     shifts: tuple[str, ...] = ()) -> tuple[int, int]:
-    """Renders images ``shard[0], shard[0] + shard[1], ...`` below ``images`` into ``out`` (the
-    format of ``v2c_drake.data.gnet_dataset``), skipping complete ones. Image i belongs to batch
-    i // batch_size, whose pool, table and lights come from ``batch_rng(seed, batch)``, and its
-    own draws from ``image_rng(seed, i)``, so any sharding gives the same files. ``workers`` > 1
-    renders the images in that many processes, each taking a run of consecutive images
-    (``parallel.contiguous_parts``), so that each builds only the batches it renders.
-    ``shifts``: held-out shift names (``shifts.SHIFTS`` reaching "gnet"), recorded in every
-    image's JSON; a folder holding images of other shifts is refused (InputError). Returns
-    (rendered, skipped)."""
-    shifts = check_shifts(shifts, "--shift", applies_to="gnet")
-    out = pathlib.Path(out)
-    check_same_shifts(out, shifts)
-    todo = range(shard[0], images, shard[1])
-    # the images still to render, as one int64 array: 8 bytes an image, not a Python list's ~36
-    # (peak memory over 30 s at --images 1,000,000: 496 MB so, 539 MB as a list; 488 MB at 2,000)
-    pending = np.fromiter((i for i in todo if not is_complete(out, i)), np.int64, count=-1)
-    parts = contiguous_parts(pending, workers)
-    if len(parts) > 1:
-        run_workers(render_images, [{"indices": part} for part in parts], out=out, seed=seed,
-                    batch_size=batch_size, progress=progress, shifts=shifts)
-    elif parts:
-        render_images(out, parts[0], seed, batch_size, progress, shifts)
-    return len(pending), len(todo) - len(pending)
-
-
-def render_images(out: pathlib.Path, indices: np.ndarray, seed: int, batch_size: int = BATCH_SIZE,
-                  progress: bool = True, shifts: tuple[str, ...] = ()) -> None:
-    """Renders and writes images ``indices`` (ascending integers), building each batch's scene
-    once."""
-    batch, current = None, None
-    for i in map(int, progress_bar(indices, unit="img", desc="gnet data", disable=not progress)):
-        if i // batch_size != current:
-            current = i // batch_size
-            batch = SceneBatch(batch_rng(seed, current), shifted=shift_streams(seed, shifts, 0, current))
-        image = batch.render(image_rng(seed, i), shift_streams(seed, shifts, 1, i))
-        write_example(out, i, seed, image, shifts)
-
-
-def synth_images_per_s(images: int = 200, workers: int | None = None) -> float:
-    """Images per second that ``generate_dataset`` renders and writes with ``workers`` processes
-    (default: one per core) as `v2c data gnet` runs it: batches of 50 (each: plant, renderer and
-    pool built once, then each image posed, rendered, noised, labelled and written) into a
-    temporary directory, the workers' start-up included."""
-    import time
-
-    with tempfile.TemporaryDirectory(prefix="v2c_gnet_bench_") as tmp:
-        t0 = time.perf_counter()
-        generate_dataset(tmp, images, seed=0, progress=False, workers=workers or default_workers())
-        return images / (time.perf_counter() - t0)
