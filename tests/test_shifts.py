@@ -15,14 +15,14 @@ import torch
 from pydrake.math import RollPitchYaw
 
 from v2c_drake import shifts as S
-from v2c_drake.apps import cli, shift_eval
+from v2c_drake.apps import cli, demo_data, gnet_data, shift_eval
+from v2c_drake.apps.diagrams import read_scenario
 from v2c_drake.errors import InputError
 from v2c_drake.cnet.maskers import ROBOT_IMAGE, dataset_scale
 from v2c_drake.gnet.augment import blur_draws, colour_gains, held_out_table_colours, repaint_draws
 from v2c_drake.gnet.model import GNetConfig
 from v2c_drake.planning.grasp_pose import CameraModel, depth_for_height, pixel_to_world, world_to_pixel
-from v2c_drake.scenario import load_scenario_text, resolve_placements, shifted_scenario
-from v2c_drake.apps import demo_data, gnet_data
+from v2c_drake.scenario import load_scenario_text, resolve_placements
 from v2c_drake.synth import demos, gnet_scenes
 from v2c_drake.synth.hand import skin_tone, training_glove
 
@@ -253,21 +253,34 @@ def test_demo_renderer_shifts_change_the_pixels_not_the_masks():
 def test_scenario_shifts_move_the_robot_camera_light_it_and_add_clutter(make_scenario, scenario_yaml):
     base = make_scenario()
     X = lambda s: s.cameras["robot_camera"].X_PB.GetDeterministicValue().GetAsMatrix4()
-    moved = shifted_scenario(base, ("camera",))
+    moved = S.shifted_scenario(base, ("camera",))
     assert moved.objects == base.objects and not np.allclose(X(moved), X(base))
     assert np.allclose(X(base), X(make_scenario()))  # the base is left alone
-    lit = shifted_scenario(base, ("lighting",))
+    lit = S.shifted_scenario(base, ("lighting",))
     assert np.array_equal(X(lit), X(base)) and len(lit.cameras["robot_camera"].renderer_class.lights) == 2
-    cluttered = shifted_scenario(base, ("clutter",))
+    cluttered = S.shifted_scenario(base, ("clutter",))
     placements = resolve_placements(cluttered)
     assert placements[:len(base.objects)] == resolve_placements(base)
     assert S.ClutterShift().objects[0] <= len(placements) <= S.ClutterShift().objects[1]
-    text = scenario_yaml()
-    assert load_scenario_text(text + "shifts: [hand, camera]\n").shifts == ["camera", "hand"]
+
+
+
+def test_a_scenario_file_s_shifts_are_checked_and_applied_as_it_runs(scenario_yaml, tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(scenario_yaml() + "shifts: [clutter, camera]\n")
+    written = load_scenario_text(path.read_text())  # the schema reads the names only
+    assert written.shifts == ["clutter", "camera"] and written.objects == load_scenario_text(scenario_yaml()).objects
+    running = read_scenario(path)
+    shifted = S.shifted_scenario(dataclasses.replace(written, shifts=[]), ("camera", "clutter"))
+    assert running.shifts == shifted.shifts == ["camera", "clutter"]  # in SHIFTS order
+    assert running.objects == shifted.objects and len(running.objects) > len(written.objects)
+    X = lambda s: s.cameras["robot_camera"].X_PB.GetDeterministicValue().GetAsMatrix4()
+    assert np.array_equal(X(running), X(shifted)) and not np.array_equal(X(running), X(written))
     for bad, message in (("[weather]", "shifts[0]: unknown shift 'weather'; allowed: camera"),
                          ("[camera, table]", "shifts[1]: 'table' does not change the imitation trials")):
-        with pytest.raises(InputError, match=message.replace("[", r"\[").replace("]", r"\]")):
-            load_scenario_text(text + f"shifts: {bad}\n", source="s.yaml")
+        path.write_text(scenario_yaml() + f"shifts: {bad}\n")
+        with pytest.raises(InputError, match=f"{path}: " + message.replace("[", r"\[").replace("]", r"\]")):
+            read_scenario(path)
 
 
 def test_a_shifted_set_records_its_shifts_and_training_refuses_it(tmp_path, capsys):

@@ -13,7 +13,6 @@ Frames and units: the world frame W has its origin on the table top at the robot
 (No ``from __future__ import annotations`` here: yaml_load_typed reads the field types at run time.)
 """
 
-import copy
 import dataclasses
 import math
 import pathlib
@@ -21,9 +20,7 @@ import typing
 
 import numpy as np
 import yaml
-from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.geometry import LightParameter, RenderEngineVtkParams
 from pydrake.multibody.parsing import ModelDirective, PackageMap
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
@@ -34,8 +31,6 @@ from v2c_drake.commands import CommandError, parse
 from v2c_drake.devices import DEVICE_NAMES, is_device_name
 from v2c_drake.errors import InputError
 from v2c_drake.paths import MODELS_PACKAGE_XML, SHIPPED_WEIGHTS, resolve
-from v2c_drake.shifts import (CameraShift, ClutterShift, check_shifts, held_out, intensity_factor, moved_camera,
-                              shift_rng, side_light)
 from v2c_drake.video import check_video
 
 # The table top in the world frame (metres): the robot stands at the origin near its back edge.
@@ -210,7 +205,8 @@ class Scenario:
     captioner: Captioner = dataclasses.field(default_factory=OracleCaption)
     visualization: VisualizationConfig = dataclasses.field(default_factory=VisualizationConfig)
     # Held-out distribution shifts (v2c_drake.shifts) that reach the imitation: camera,
-    # demo_camera, lighting, clutter, noise, speed, hand (see ``shifted_scenario``).
+    # demo_camera, lighting, clutter, noise, speed, hand. The schema holds the names; a scenario
+    # runs under them (``apps.diagrams.read_scenario``: ``shifts.shifted_scenario``).
     shifts: list[str] = dataclasses.field(default_factory=list)
 
 
@@ -267,7 +263,7 @@ def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
     scenario.grasp_detector = _builtin_as_tag(scenario.grasp_detector, "grasp_detector", source)
     scenario.captioner = _builtin_as_tag(scenario.captioner, "captioner", source)
     check_scenario(scenario, source=source)
-    return shifted_scenario(scenario, scenario.shifts) if scenario.shifts else scenario
+    return scenario
 
 
 class _Tagged(typing.NamedTuple):
@@ -433,10 +429,6 @@ def check_scenario(scenario: Scenario, source: str) -> None:
     """Raises InputError, naming the field (``objects[2].xy[0]``), for content that parses but
     cannot be built or run: checked whole, before anything is built."""
     _check_finite(scenario, "", source)
-    try:
-        check_shifts(scenario.shifts, "shifts", applies_to="imitation")
-    except InputError as error:
-        raise InputError(f"{source}: {error}") from None
     if scenario.random_seed < 0:
         raise InputError(f"{source}: random_seed: must be >= 0, got {scenario.random_seed}")
     if not scenario.simulation_duration > 0:
@@ -647,11 +639,6 @@ def resolve_placements(scenario: Scenario, source: str = "<scenario>",
     return [result[i] for i in range(len(named))]
 
 
-# Where the clutter shift adds objects (metres, world frame): the robot camera's view of the
-# table within the arm's reach.
-CLUTTER_REGION = PlacementRegion(x=[0.28, 0.76], y=[-0.36, 0.36])
-
-
 def on_device(config, device: str):
     """A perception block's config (``GraspDetector``, ``Captioner``) with its networks on
     ``device``; a block without networks (the oracles, your own) as it is."""
@@ -662,40 +649,3 @@ def with_device(scenario: Scenario, device: str) -> Scenario:
     """``scenario`` with the networks of its grasp detector and captioner on ``device``."""
     return dataclasses.replace(scenario, grasp_detector=on_device(scenario.grasp_detector, device),
                                captioner=on_device(scenario.captioner, device))
-
-
-def shifted_scenario(scenario: Scenario, shifts) -> Scenario:
-    """``scenario`` (its station nominal) under the held-out ``shifts`` (names checked by
-    ``shifts.check_shifts``), recorded in its ``shifts`` field. The station's part is made here,
-    each from its own stream ``shift_rng(random_seed, name, 4)``: ``camera`` moves and tilts the
-    robot camera (``X_PB``; the planner reads the moved pose), ``lighting`` gives the robot
-    camera's renderer a held-out headlight intensity and a coloured low side light, ``clutter``
-    adds objects of categories not yet on the table (random placements in ``CLUTTER_REGION``
-    after the scenario's own, as close as ``PLACEMENT_CLEARANCE`` allows) up to 11-14. The
-    demonstration's part (demo_camera, lighting, noise, speed, hand) is drawn by the demo
-    renderer from the ``shifts`` field."""
-    shifts = check_shifts(list(shifts), "shifts")  # in SHIFTS order
-    cameras = dict(scenario.cameras)
-    objects = list(scenario.objects)
-    if ROBOT_CAMERA in cameras and ("camera" in shifts or "lighting" in shifts):
-        camera = copy.deepcopy(cameras[ROBOT_CAMERA])
-        if "camera" in shifts:
-            X_PB = moved_camera(shift_rng(scenario.random_seed, "camera", 4),
-                                camera.X_PB.GetDeterministicValue(), CameraShift())
-            camera.X_PB = Transform(X_PB)
-        if "lighting" in shifts:
-            rng = shift_rng(scenario.random_seed, "lighting", 4)
-            headlight = LightParameter(type="directional", frame="camera", intensity=intensity_factor(rng),
-                                       direction=[0, 0, 1])
-            camera.renderer_class = RenderEngineVtkParams(
-                lights=[headlight, side_light(rng)], default_clear_color=list(camera.background.rgba[:3]))
-        cameras[ROBOT_CAMERA] = camera
-    if "clutter" in shifts:
-        rng = shift_rng(scenario.random_seed, "clutter", 4)
-        clutter: ClutterShift = held_out("clutter")
-        total = int(rng.integers(clutter.objects[0], clutter.objects[1] + 1))
-        present = {o.category for o in objects}
-        free = [name for name in labels.CATEGORY_NAMES if name not in present]
-        extra = list(rng.permutation(free))[:max(0, total - len(objects))]
-        objects += [ObjectConfig(category=str(name), region=CLUTTER_REGION) for name in extra]
-    return dataclasses.replace(scenario, cameras=cameras, objects=objects, shifts=list(shifts))

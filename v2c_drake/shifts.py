@@ -22,6 +22,7 @@ top at the robot's base, +z up); camera C (+z forward, +x right, +y down).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -29,10 +30,13 @@ import pathlib
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
-from pydrake.geometry import LightParameter, Rgba
+from pydrake.common.schema import Transform
+from pydrake.geometry import LightParameter, RenderEngineVtkParams, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 
+from v2c_drake import labels
 from v2c_drake.errors import InputError
+from v2c_drake.scenario import ROBOT_CAMERA, ObjectConfig, PlacementRegion, Scenario
 
 SHIFT_STREAM = 7919  # the seed component that separates shift streams from the nominal ones
 
@@ -455,3 +459,56 @@ def check_same_shifts(folder: str | pathlib.Path, shifts: tuple[str, ...], flag:
             return f"shifts {', '.join(s)}" if s else "no shift"
         raise InputError(f"{flag} {folder}: holds a set rendered with {describe(existing)}; this run "
                          f"asks for {describe(shifts)}: use another folder")
+
+
+# Where the clutter shift adds objects (metres, world frame): the robot camera's view of the
+# table within the arm's reach.
+CLUTTER_REGION = PlacementRegion(x=[0.28, 0.76], y=[-0.36, 0.36])
+
+
+def shifted_scenario(scenario: Scenario, shifts) -> Scenario:
+    """``scenario`` (its station nominal) under the held-out ``shifts`` (names checked by
+    ``check_shifts``), recorded in its ``shifts`` field. The station's part is made here,
+    each from its own stream ``shift_rng(random_seed, name, 4)``: ``camera`` moves and tilts the
+    robot camera (``X_PB``; the planner reads the moved pose), ``lighting`` gives the robot
+    camera's renderer a held-out headlight intensity and a coloured low side light, ``clutter``
+    adds objects of categories not yet on the table (random placements in ``CLUTTER_REGION``
+    after the scenario's own, as close as ``PLACEMENT_CLEARANCE`` allows) up to 11-14. The
+    demonstration's part (demo_camera, lighting, noise, speed, hand) is drawn by the demo
+    renderer from the ``shifts`` field."""
+    shifts = check_shifts(list(shifts), "shifts")  # in SHIFTS order
+    cameras = dict(scenario.cameras)
+    objects = list(scenario.objects)
+    if ROBOT_CAMERA in cameras and ("camera" in shifts or "lighting" in shifts):
+        camera = copy.deepcopy(cameras[ROBOT_CAMERA])
+        if "camera" in shifts:
+            X_PB = moved_camera(shift_rng(scenario.random_seed, "camera", 4),
+                                camera.X_PB.GetDeterministicValue(), CameraShift())
+            camera.X_PB = Transform(X_PB)
+        if "lighting" in shifts:
+            rng = shift_rng(scenario.random_seed, "lighting", 4)
+            headlight = LightParameter(type="directional", frame="camera", intensity=intensity_factor(rng),
+                                       direction=[0, 0, 1])
+            camera.renderer_class = RenderEngineVtkParams(
+                lights=[headlight, side_light(rng)], default_clear_color=list(camera.background.rgba[:3]))
+        cameras[ROBOT_CAMERA] = camera
+    if "clutter" in shifts:
+        rng = shift_rng(scenario.random_seed, "clutter", 4)
+        clutter: ClutterShift = held_out("clutter")
+        total = int(rng.integers(clutter.objects[0], clutter.objects[1] + 1))
+        present = {o.category for o in objects}
+        free = [name for name in labels.CATEGORY_NAMES if name not in present]
+        extra = list(rng.permutation(free))[:max(0, total - len(objects))]
+        objects += [ObjectConfig(category=str(name), region=CLUTTER_REGION) for name in extra]
+    return dataclasses.replace(scenario, cameras=cameras, objects=objects, shifts=list(shifts))
+
+
+def scenario_under_its_shifts(scenario: Scenario, source: str) -> Scenario:
+    """``scenario`` as read from ``source`` under the held-out shifts its ``shifts`` field names
+    (``shifted_scenario``): InputError naming ``source`` and the field for a name that is not a
+    shift or does not change the imitation."""
+    try:
+        names = check_shifts(scenario.shifts, "shifts", applies_to="imitation")
+    except InputError as error:
+        raise InputError(f"{source}: {error}") from None
+    return shifted_scenario(dataclasses.replace(scenario, shifts=[]), names) if names else scenario

@@ -23,10 +23,10 @@ from v2c_drake.io import remove_unfinished
 def _simulate(args: argparse.Namespace) -> None:
     from pydrake.geometry import Meshcat
 
+    from v2c_drake.apps.diagrams import read_scenario
     from v2c_drake.apps.simulate import simulate
-    from v2c_drake.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = read_scenario(args.scenario)
     meshcat = None
     if args.meshcat:
         meshcat = Meshcat()
@@ -47,11 +47,11 @@ def _simulate(args: argparse.Namespace) -> None:
 def _run(args: argparse.Namespace) -> None:
     from pydrake.geometry import Meshcat
 
-    from v2c_drake.apps.diagrams import check_perception
+    from v2c_drake.apps.diagrams import check_perception, read_scenario
     from v2c_drake.apps.run import run_scenario, write_report
-    from v2c_drake.scenario import load_scenario, with_device
+    from v2c_drake.scenario import with_device
 
-    scenario = load_scenario(args.scenario)
+    scenario = read_scenario(args.scenario)
     if not scenario.demonstrations:
         raise InputError(f"{args.scenario}: demonstrations: the scenario has none to imitate")
     if args.device is not None:
@@ -81,15 +81,14 @@ def _diagram(args: argparse.Namespace) -> None:
     import shutil
     import subprocess
 
-    from v2c_drake.apps.diagrams import imitation_graphviz
+    from v2c_drake.apps.diagrams import imitation_graphviz, read_scenario
     from v2c_drake.io import atomic_path, write_text_atomic
-    from v2c_drake.scenario import load_scenario
 
     out = pathlib.Path(args.out)
     if out.suffix == ".svg" and shutil.which("dot") is None:
         raise InputError(f"--out {args.out}: .svg needs Graphviz's `dot` (apt-get install "
                          f"graphviz); .dot needs nothing")
-    dot = imitation_graphviz(load_scenario(args.scenario), expand=args.expand)
+    dot = imitation_graphviz(read_scenario(args.scenario), expand=args.expand)
     if out.suffix == ".dot":
         write_text_atomic(out, dot)
     else:

@@ -8,18 +8,18 @@ import cv2
 import numpy as np
 
 from systems.station import make_station, ur5_default_state
+from v2c_drake.apps.diagrams import read_scenario
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.draw import draw_grasps
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet
 from v2c_drake.io import atomic_path, native_stderr_silenced
 from v2c_drake.kit.devices import cpu_interface, resolve_device
-from v2c_drake.scenario import load_scenario
 
 
 def robot_camera_images(scenario_path: str) -> tuple[np.ndarray, np.ndarray]:
     """The scenario's robot camera view at time 0: rgb HxWx3 uint8, depth HxW float32 metres."""
-    station = make_station(load_scenario(scenario_path))
+    station = make_station(read_scenario(scenario_path))
     context = station.CreateDefaultContext()
     station.GetInputPort("ur5.desired_state").FixValue(context, ur5_default_state(station))
     station.GetInputPort("gripper.opening").FixValue(context, [0.0])

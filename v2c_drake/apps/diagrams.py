@@ -62,9 +62,16 @@ from v2c_drake.planning.grasp_pose import CameraModel
 from v2c_drake.planning.plan import PickUp, PlanConfig
 from v2c_drake.scenario import (ROBOT_CAMERA, CNetCaption, DetectorGrasps, GNetGrasps, GraspDetector,
                                 OracleCaption, OracleGrasps, PythonCaption, PythonGrasps, Scenario, V2CCaption,
-                                resolve_placements)
+                                load_scenario, resolve_placements)
+from v2c_drake.shifts import scenario_under_its_shifts
 
 STATION_DEPTH = 2  # imitation -> pick_place -> station: the depth at which the station is a box
+
+
+def read_scenario(path) -> Scenario:
+    """The scenario file at ``path`` as it runs: read and checked (``scenario.load_scenario``),
+    under the held-out shifts its ``shifts`` field names (``shifts.scenario_under_its_shifts``)."""
+    return scenario_under_its_shifts(load_scenario(path), str(path))
 
 
 def check_perception(scenario: Scenario, source: str) -> None:

@@ -18,7 +18,7 @@ own, ``--perception module:name``, raised or returned grasps that are not valid;
 that says so is kept).
 
 Held-out shifts (``v2c_drake.shifts``: camera, lighting, clutter) change the scene of every
-trial by ``scenario.shifted_scenario``, from the trial's seed; the nominal draws stay the same.
+trial by ``shifts.shifted_scenario``, from the trial's seed; the nominal draws stay the same.
 
 Results are appended to ``<json>.trials.jsonl`` as each trial ends, so an interrupted run
 started again with the same arguments resumes where it stopped. ``--workers K`` runs the trials
@@ -50,8 +50,8 @@ from v2c_drake.paths import DEFAULT_SCENARIO, gnet_weights, resolve
 from v2c_drake.planning.plan import PickUp
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (DetectorGrasps, GNetGrasps, GraspDetector, ObjectConfig, OracleGrasps,
-                                PythonGrasps, Scenario, footprint_fits_table, load_scenario, shifted_scenario)
-from v2c_drake.shifts import check_shifts
+                                PythonGrasps, Scenario, footprint_fits_table, load_scenario)
+from v2c_drake.shifts import check_shifts, shifted_scenario
 
 
 @dataclasses.dataclass(frozen=True)

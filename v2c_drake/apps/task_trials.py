@@ -8,7 +8,7 @@ its target. Failures are attributed to a stage: caption, interpreter, grasp or p
 your own (``--captioner``/``--perception module:name``) that raises or returns what it may not
 fails its task at the caption or grasp stage with that one line as the reason, and the other
 tasks go on. Held-out shifts (``v2c_drake.shifts``: camera, demo_camera, lighting, clutter,
-noise, speed, hand) change every task's scene and demonstration by ``scenario.shifted_scenario``,
+noise, speed, hand) change every task's scene and demonstration by ``shifts.shifted_scenario``,
 from the task's seed.
 """
 
@@ -35,8 +35,8 @@ from v2c_drake.paths import DEFAULT_SCENARIO
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import (Captioner, CNetCaption, DemonstrationConfig, GraspDetector, ObjectConfig,
                                 OracleCaption, OracleGrasps, PlacementRegion, PythonCaption, Scenario, V2CCaption,
-                                load_scenario, on_device, shifted_scenario)
-from v2c_drake.shifts import check_shifts
+                                load_scenario, on_device)
+from v2c_drake.shifts import check_shifts, shifted_scenario
 
 REGION = PlacementRegion(x=[0.36, 0.66], y=[-0.26, 0.26])
 CAPTIONERS = {"cnet": CNetCaption, "v2c": V2CCaption}  # the learned ones

@@ -2,6 +2,12 @@
 ``configs/`` by ``load_recipe`` (an unknown key or a wrong type is an InputError naming the file
 and the field), overridden by command-line flags (``with_flags``), and recorded as a dict
 (``recipe_dict``) with its sha256 (``recipe_sha256``) in every checkpoint and weights file.
+
+Drake's ``yaml_load_typed``, which reads scenarios, cannot read recipes: it supports no tuple
+fields (SegNet's widths, a recipe's stages: "the generic type tuple is not yet supported"), and it
+builds a dataclass by setting fields on a default instance, so a frozen one refuses it and
+``__post_init__``'s checks never run (it reads ``lr: -1.0`` as it is). ``load_recipe`` checks each
+field against its type and makes the dataclass by its constructor, checks and all.
 """
 
 from __future__ import annotations
