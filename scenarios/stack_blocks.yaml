@@ -37,6 +37,13 @@ demo_camera:
     base_frame: world
     translation: [0.52, 0.0, 0.95]
     rotation: !Rpy {deg: [180, 0, -90]}
+# The ArUco board the demo camera's pose is calibrated by (`v2c calibrate`), where it lies then.
+calibration_board:
+  dictionary: DICT_4X4_50
+  markers: [5, 4]
+  marker_length: 0.06
+  separation: 0.012
+  xy: [0.52, 0.0]
 demonstrations:
 - command: righthand stack red_block on blue_block
 # The learned perception blocks (models/weights/): GNet-RGBD and CNet; !OracleGrasps {} and

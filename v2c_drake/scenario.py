@@ -18,6 +18,7 @@ import math
 import pathlib
 import typing
 
+import cv2
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
@@ -179,6 +180,24 @@ Captioner = typing.Union[OracleCaption, CNetCaption, V2CCaption, PythonCaption]
 MAX_TIME_STEP = 0.01  # s; the grasp trials hold their objects up to 0.02 s and drop them at 0.05
 
 
+@dataclasses.dataclass
+class CalibrationBoard:
+    """An ArUco grid board (OpenCV's ``cv2.aruco.GridBoard``) lying flat on the table, by which the
+    demonstration camera's pose is calibrated (``v2c calibrate``): ``markers`` columns x rows of
+    square markers of ``dictionary`` (a ``cv2.aruco`` predefined dictionary's name), each
+    ``marker_length`` a side with ``separation`` between them and a white ``margin`` around the
+    grid (metres); its centre at ``xy`` (m, world frame) on the table top, its columns along the
+    world x axis turned by ``yaw_deg`` about z."""
+
+    dictionary: str = "DICT_4X4_50"
+    markers: list[int] = dataclasses.field(default_factory=lambda: [5, 4])
+    marker_length: float = 0.06
+    separation: float = 0.012
+    margin: float = 0.02
+    xy: list[float] = dataclasses.field(default_factory=lambda: [0.52, 0.0])
+    yaw_deg: float = 0.0
+
+
 def _default_plant_config() -> MultibodyPlantConfig:
     return MultibodyPlantConfig(time_step=0.002, discrete_contact_approximation="lagged",
                                 contact_model="point")
@@ -198,8 +217,11 @@ class Scenario:
     directives: list[ModelDirective] = dataclasses.field(default_factory=list)
     objects: list[ObjectConfig] = dataclasses.field(default_factory=list)
     cameras: dict[str, CameraConfig] = dataclasses.field(default_factory=dict)
-    # The fixed camera that films the person's demonstrations (not part of the robot's station).
+    # The fixed camera that films the person's demonstrations (not part of the robot's station);
+    # its X_PB is its calibration: measured, or estimated from the calibration board (v2c calibrate).
     demo_camera: CameraConfig = dataclasses.field(default_factory=CameraConfig)
+    # The board the demo camera is calibrated by, where it lies when it does (None: no board).
+    calibration_board: typing.Optional[CalibrationBoard] = None
     demonstrations: list[DemonstrationConfig] = dataclasses.field(default_factory=list)
     grasp_detector: GraspDetector = dataclasses.field(default_factory=OracleGrasps)
     captioner: Captioner = dataclasses.field(default_factory=OracleCaption)
@@ -264,6 +286,28 @@ def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
     scenario.captioner = _builtin_as_tag(scenario.captioner, "captioner", source)
     check_scenario(scenario, source=source)
     return scenario
+
+
+def load_board(path: str | pathlib.Path) -> CalibrationBoard:
+    """A ``CalibrationBoard`` from its own YAML file (the fields of a scenario's
+    ``calibration_board``), checked as a scenario's is; InputError naming the file and field."""
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such board file")
+    try:
+        text = path.read_bytes().decode("utf-8")
+        data = yaml.safe_load(text)
+    except (UnicodeDecodeError, yaml.YAMLError):
+        raise InputError(f"{path}: not a YAML file; a board is a mapping of CalibrationBoard fields") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a mapping of CalibrationBoard fields, got {_short(data)}")
+    try:
+        board = yaml_load_typed(schema=CalibrationBoard, data=text)
+    except (yaml.YAMLError, RuntimeError, ValueError, TypeError) as error:
+        where = _fit(data, CalibrationBoard, "") or " ".join(str(error).split())
+        raise InputError(f"{path}: malformed board: {where}") from None
+    _check_board(board, "board", str(path))
+    return board
 
 
 class _Tagged(typing.NamedTuple):
@@ -444,6 +488,8 @@ def check_scenario(scenario: Scenario, source: str) -> None:
     for name, camera in scenario.cameras.items():
         _check_camera(camera, f"cameras.{name}", source)
     _check_camera(scenario.demo_camera, "demo_camera", source)
+    if scenario.calibration_board is not None:
+        _check_board(scenario.calibration_board, "calibration_board", source)
     _check_model_files(scenario.directives, source)
     for i, obj in enumerate(scenario.objects):
         field = f"objects[{i}]"
@@ -509,6 +555,38 @@ def _check_finite(value, path: str, source: str) -> None:
              else [f.name for f in getattr(type(value), "__fields__", ())])
     for name in names:
         _check_finite(getattr(value, name), f"{path}.{name}" if path else name, source)
+
+
+def _check_board(board: CalibrationBoard, field: str, source: str) -> None:
+    """InputError naming ``field`` for a board OpenCV cannot make or the table cannot hold."""
+    if not (board.dictionary.startswith("DICT_") and hasattr(cv2.aruco, board.dictionary)):
+        names = ", ".join(n for n in dir(cv2.aruco) if n.startswith("DICT_4X4") or n.startswith("DICT_APRILTAG"))
+        raise InputError(f"{source}: {field}.dictionary: {board.dictionary!r} is not a cv2.aruco dictionary; "
+                         f"for example {names}")
+    if len(board.markers) != 2 or min(board.markers) < 1:
+        raise InputError(f"{source}: {field}.markers: expected [columns, rows], each >= 1, got {board.markers}")
+    size = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, board.dictionary)).bytesList.shape[0]
+    if board.markers[0] * board.markers[1] > size:
+        raise InputError(f"{source}: {field}.markers: {board.markers[0]} x {board.markers[1]} markers, but "
+                         f"{board.dictionary} has {size}")
+    for name in ("marker_length", "separation", "margin"):
+        if not getattr(board, name) > (0 if name == "marker_length" else -1e-12):
+            raise InputError(f"{source}: {field}.{name}: must be {'> 0' if name == 'marker_length' else '>= 0'} "
+                             f"metres, got {getattr(board, name)}")
+    if len(board.xy) != 2:
+        raise InputError(f"{source}: {field}.xy: expected [x, y] in metres, got {board.xy}")
+    half = math.hypot(*board_size(board)) / 2
+    if not footprint_fits_table(board.xy[0], board.xy[1], half):
+        raise InputError(f"{source}: {field}.xy: the board, {half * 2:.2f} m across, does not lie on the table "
+                         f"there (x {TABLE_X[0]}..{TABLE_X[1]}, y {TABLE_Y[0]}..{TABLE_Y[1]} m)")
+
+
+def board_size(board: CalibrationBoard) -> tuple[float, float]:
+    """The board's width (along its columns) and height (m), its margin included."""
+    columns, rows = board.markers
+    width = columns * board.marker_length + (columns - 1) * board.separation
+    height = rows * board.marker_length + (rows - 1) * board.separation
+    return width + 2 * board.margin, height + 2 * board.margin
 
 
 def _check_camera(camera: CameraConfig, field: str, source: str) -> None:

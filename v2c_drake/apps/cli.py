@@ -12,8 +12,8 @@ import os
 import pathlib
 import sys
 
-from v2c_drake.apps import (caption_commands, data_commands, detector_commands, gnet_commands,
-                            grasp_commands, shift_commands, task_commands)
+from v2c_drake.apps import (calibration_commands, caption_commands, data_commands, detector_commands,
+                            gnet_commands, grasp_commands, shift_commands, task_commands)
 from v2c_drake.apps.arguments import (OneLineParser, add_device_argument, checked_output, device, output_file,
                                       output_folder, positive_seconds)
 from v2c_drake.errors import InputError
@@ -180,7 +180,7 @@ def make_parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser("eval", help="evaluate a capability").add_subparsers(
         dest="eval_command", required=True)
     for capability in (grasp_commands, gnet_commands, detector_commands, caption_commands, task_commands,
-                       shift_commands, data_commands):
+                       shift_commands, calibration_commands, data_commands):
         capability.add_commands(data, train, evaluate, commands)
     return parser
 

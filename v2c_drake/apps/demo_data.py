@@ -22,9 +22,11 @@ from pydrake.multibody.parsing import Parser
 from pydrake.planning import RobotDiagramBuilder
 from pydrake.systems.sensors import CameraConfig
 
+from v2c_drake.calibration import add_board
 from v2c_drake.errors import InputError
 from v2c_drake.parallel import default_workers, run_workers, worker_shards
 from v2c_drake.progress import progress_bar
+from v2c_drake.scenario import Scenario
 from v2c_drake.shifts import (DEMO_RANGES, check_same_shifts, check_shifts, line_blur, motion_blur,
                               shift_streams)
 from v2c_drake.synth.demos import (DemoClip, DemoSpec, check_same_ranges, demo_camera, demo_keyframes,
@@ -180,3 +182,26 @@ def synth_clips_per_s(num_clips: int = 12, workers: int | None = None) -> float:
         start = time.perf_counter()
         generate_demos(tmp, num_clips, seed=1, progress=False, workers=workers or default_workers())
         return num_clips / (time.perf_counter() - start)
+
+
+def render_board_view(scenario: Scenario, X_WC: RigidTransform | None = None) -> np.ndarray:
+    """What the scenario's demo camera (at its calibrated pose, or at ``X_WC``: the optical
+    frame in the world) sees of its ``calibration_board`` on the empty station table, lit by the
+    camera's headlight: (H, W, 3) uint8 RGB at the camera's own resolution (not cropped)."""
+    camera = scenario.demo_camera
+    builder = RobotDiagramBuilder(time_step=0.0)  # a plant and SceneGraph, no ports
+    plant, scene_graph = builder.plant(), builder.scene_graph()
+    scene_graph.AddRenderer(camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams(
+        default_clear_color=list(camera.background.rgba[:3]))))
+    (table,) = Parser(plant).AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
+    with tempfile.TemporaryDirectory(prefix="v2c_board_") as folder:
+        add_board(plant, scenario.calibration_board, pathlib.Path(folder))
+        plant.Finalize()
+        diagram = builder.Build()
+        context = diagram.CreateDefaultContext()
+        color_camera, _ = camera.MakeCameras()
+        if X_WC is None:
+            X_WC = camera.X_PB.GetDeterministicValue() @ camera.X_BC.GetDeterministicValue()
+        query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
+        return query.RenderColorImage(color_camera, scene_graph.world_frame_id(), X_WC).data[:, :, :3].copy()
