@@ -1,6 +1,7 @@
 """Calibrating the demo camera from the scenario's ArUco board (v2c_drake.calibration): the board
 rendered on the table from a known pose gives that pose back; `v2c data board`, `v2c calibrate`
-and `v2c eval calibration` as a user runs them; bad boards and images are one line and exit 2."""
+and `v2c eval calibration` as a user runs them; bad boards and images are one line and exit 2; a
+moved camera's clip rectified by its pose, and `v2c eval caption --rectify`."""
 
 import dataclasses
 import json
@@ -12,9 +13,10 @@ from pydrake.math import RotationMatrix
 
 from v2c_drake.apps import cli
 from v2c_drake.apps.calibration_eval import TABLE_REGION, demo_camera_pose, moved_pose
-from v2c_drake.apps.demo_data import render_board_view
-from v2c_drake.calibration import TableView, estimate_camera_pose, table_error
+from v2c_drake.apps.demo_data import render_board_view, render_demo
+from v2c_drake.calibration import Rectifier, TableView, estimate_camera_pose, table_error
 from v2c_drake.scenario import CalibrationBoard
+from v2c_drake.synth import demos
 
 BOARD = "calibration_board: {markers: [5, 4], marker_length: 0.06, separation: 0.012, xy: [0.52, 0.0]}\n"
 
@@ -153,3 +155,39 @@ def test_a_board_file_stands_in_for_the_scenario_s(scenario_yaml, tmp_path, caps
         assert cli.main(["calibrate", str(view), "--scenario", str(no_board), "--board", str(board)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"{board}: {message}" in err, err
+
+
+def test_a_moved_clip_rectified_by_the_pose_it_was_filmed_from_looks_as_from_the_nominal_camera():
+    camera = demos.demo_camera()
+    moved = dataclasses.replace(demos.sample_demo(1000, 2, camera, ("demo_camera",)), num_frames=2)
+    nominal = dataclasses.replace(moved, X_WC=camera.X_PB.GetDeterministicValue(), shifts=())
+    X_WC = demos.filmed_from({"seed": 1000, "index": 2, "shifts": ["demo_camera"]}, camera)
+    assert np.array_equal(X_WC.GetAsMatrix4(), moved.X_WC.GetAsMatrix4())
+    color, _ = camera.MakeCameras()
+    rectify = Rectifier(color.core().intrinsics().intrinsic_matrix(), X_WC)
+    filmed, seen_nominally = render_demo(moved, camera).frames[0], render_demo(nominal, camera).frames[0]
+    difference = lambda a: float(np.abs(a.astype(int) - seen_nominally.astype(int)).mean())
+    assert difference(rectify(filmed)) < difference(filmed) / 2
+
+
+def test_eval_caption_rectifies_by_the_recorded_or_the_board_s_pose(tmp_path, capsys):
+    from v2c_drake.apps.caption_commands import RECTIFY
+    from v2c_drake.apps.caption_eval import RECTIFY as EVALUATED, clip_rectifiers
+    from v2c_drake.data.demo_clips import load_split
+
+    assert RECTIFY == EVALUATED  # the command line offers every way
+    data = tmp_path / "moved"
+    assert cli.main(f"data demos --out {data} --clips 2 --seed 1000 --shift demo_camera --workers 1".split()) == 0
+    clips = load_split(data, "all")
+    _, recorded = clip_rectifiers(data, clips, "recorded")
+    _, board = clip_rectifiers(data, clips, "board")
+    for clip in clips:  # the board's estimate is the recorded pose, to centimetres
+        offset = board[clip.clip_id].X_WC.translation() - recorded[clip.clip_id].X_WC.translation()
+        assert np.linalg.norm(offset) < 0.06
+    for rectify in ("none", "recorded"):
+        out = tmp_path / f"{rectify}.json"
+        assert cli.main(["eval", "caption", "--data", str(data), "--split", "all", "--masker", "ground_truth",
+                         "--rectify", rectify, "--json", str(out)]) == 0
+        assert json.loads(out.read_text())["rectify"] == rectify
+    assert (data / "features_ground_truth.pt").is_file() and (data / "features_ground_truth_recorded.pt").is_file()
+    assert "rectified: recorded" in capsys.readouterr().out

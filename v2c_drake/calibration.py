@@ -155,9 +155,32 @@ class TableView:
         to_opencv = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
         return to_opencv @ K @ X_CW @ M
 
-    def rectify(self, image: np.ndarray, K: np.ndarray, X_WC: RigidTransform, table_z: float = 0.0) -> np.ndarray:
+    def rectify(self, image: np.ndarray, K: np.ndarray, X_WC: RigidTransform, table_z: float = 0.0,
+                labels: bool = False) -> np.ndarray:
         """``image`` (H, W[, 3]) of the camera at ``X_WC`` (intrinsics ``K``) warped to this view:
-        (size, size[, 3]), what lies outside the camera's image black. Exact for the table plane;
-        what stands on it leans away from where the camera stood."""
-        return cv2.warpPerspective(image, self.homography(K, X_WC, table_z), (self.size, self.size),
-                                   flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT)
+        (size, size[, 3]). Exact for the table plane; what stands on it leans away from where the
+        camera stood. Colour is interpolated and what lies outside the camera's image takes the
+        nearest edge's colour (black there reads as an object); with ``labels`` (an instance or
+        class image) values are taken from the nearest pixel and 0 outside."""
+        flags = (cv2.INTER_NEAREST if labels else cv2.INTER_LINEAR) | cv2.WARP_INVERSE_MAP
+        border = cv2.BORDER_CONSTANT if labels else cv2.BORDER_REPLICATE
+        return cv2.warpPerspective(image, self.homography(K, X_WC, table_z), (self.size, self.size), flags=flags,
+                                   borderMode=border)
+
+
+@dataclasses.dataclass(frozen=True)
+class Rectifier:
+    """Warps the images of one camera (intrinsics ``K``, 3 x 3, at its calibrated pose ``X_WC``)
+    to ``view``: a clip's frames and object masks before anything learned sees them."""
+
+    K: np.ndarray
+    X_WC: RigidTransform
+    view: TableView = TableView()
+
+    def __call__(self, image: np.ndarray, labels: bool = False) -> np.ndarray:
+        return self.view.rectify(image, self.K, self.X_WC, labels=labels)
+
+    def key(self) -> str:
+        """The pose and intrinsics as text, rounded to 0.1 mm and 1e-5: what a feature cache of
+        rectified clips depends on."""
+        return ",".join(f"{v:.5f}" for v in (*self.X_WC.GetAsMatrix4()[:3].ravel(), *self.K.ravel()))

@@ -15,6 +15,7 @@ DEFAULT_ENCODER = str(SHIPPED_WEIGHTS["frame_encoder"])
 BACKBONE_NAMES = ("ours", "vgg16", "inception_v3")  # cnet.backbones.BACKBONES (which imports torch)
 MODEL_NAMES = ("cnet", "cnet_map", "v2c")  # cnet.model.MODELS
 RANGE_NAMES = ("station", "wide")  # shifts.DEMO_RANGES (which imports pydrake)
+RECTIFY = ("none", "recorded", "board")  # caption_eval.RECTIFY (which imports torch)
 
 
 def _demos(args: argparse.Namespace) -> None:
@@ -84,7 +85,7 @@ def _eval_caption(args: argparse.Namespace) -> None:
     results = evaluate_captions(args.data, split=args.split, cnet_weights=args.cnet_weights,
                                 v2c_weights=args.v2c_weights, encoder_weights=args.encoder,
                                 masker=args.masker, device=device, backbone_weights=args.backbone_weights,
-                                masker_weights=args.masker_weights)
+                                masker_weights=args.masker_weights, rectify=args.rectify)
     print(format_table(results))
     if args.json:
         from v2c_drake.io import write_text_atomic
@@ -185,6 +186,10 @@ def add_commands(data, train, evaluate, commands) -> None:
     caption_eval.add_argument("--masker", choices=MASKERS, default="gnet", help=_MASKER_HELP)
     caption_eval.add_argument("--masker-weights", help=_MASKER_WEIGHTS_HELP)
     add_device_argument(caption_eval, "the backbone and the caption models", note="GNet-RGB's masks: the CPU")
+    caption_eval.add_argument("--rectify", choices=RECTIFY, default="none",
+                              help="warp each clip to the table seen from above by its camera's pose first: "
+                                   "recorded (the pose it was filmed from), board (the pose the calibration "
+                                   "board gives); default none (the frames as filmed)")
     caption_eval.set_defaults(func=_eval_caption)
 
     caption = commands.add_parser("caption", help="caption a demonstration video file")

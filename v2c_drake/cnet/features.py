@@ -12,6 +12,7 @@ model reads the views' features or the VDM's (``vdm_features``, by its ``vdm_inp
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pathlib
 import sys
@@ -19,6 +20,7 @@ import sys
 import numpy as np
 import torch
 
+from v2c_drake.calibration import Rectifier
 from v2c_drake.cnet import vdm as vdm_module
 from v2c_drake.cnet.backbones import make_backbone, weights_digest
 from v2c_drake.cnet.maskers import GNET_RGB_WEIGHTS, MASKERS, make_masker
@@ -35,12 +37,19 @@ CACHE_KEYS = ("key", "masker", "clip_ids", "frames", "vdm", "vdm_map")  # what e
 
 
 def clip_inputs(data: pathlib.Path, clip: Clip, masker_name: str, num_frames: int = 30,
-                masker_weights: str | os.PathLike | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                masker_weights: str | os.PathLike | None = None,
+                rectifier: Rectifier | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A clip's ``num_frames`` uniformly sampled frames uint8 (T, H, W, 3), its VDM (H, W, 3)
     and VDM views (2, S, S, 3) (``vdm.vdm_views``) from its annotated first and last frame (the
-    "gnet" masker with GNet-RGB's ``masker_weights``, None: the shipped ones)."""
+    "gnet" masker with GNet-RGB's ``masker_weights``, None: the shipped ones); with a
+    ``rectifier`` (the clip's calibrated camera) every frame, and the true masks, warped to the
+    table seen from above first (``calibration.TableView``)."""
     frames, _ = read_video(data / "clips" / f"{clip.clip_id}.mp4")
     first, last = instance_masks(data, clip.clip_id) if masker_name == "ground_truth" else (None, None)
+    if rectifier is not None:
+        frames = np.stack([rectifier(frame) for frame in frames])
+        if first is not None:
+            first, last = rectifier(first, labels=True), rectifier(last, labels=True)
     return video_inputs(frames[clip.first_frame:clip.last_frame + 1],
                         make_masker(masker_name, first, last, weights=masker_weights), num_frames)
 
@@ -114,7 +123,8 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
                      masker: str = "gnet", progress: bool = True, split: str = "all",
                      device: str | torch.device = "cpu", backbone: str = "ours",
                      backbone_weights: str | os.PathLike | None = None,
-                     masker_weights: str | os.PathLike | None = None) -> dict:
+                     masker_weights: str | os.PathLike | None = None,
+                     rectifiers: tuple[str, dict[str, Rectifier]] | None = None) -> dict:
     """{"clip_ids", "frames" (N, 30, D), "vdm" (N, 2D) (the views), "vdm_map" (N, D) (the whole
     VDM), all float32, "masker"} for the clips of
     ``split``, by ``backbone`` (``backbones.make_backbone``: "ours" reads ``encoder_path``, an
@@ -122,7 +132,10 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
     cache with the same ``features_key`` (backbone weights, masker weights, view code) that holds
     every clip asked for is reused, anything else is recomputed, the backbone running on
     ``device`` (the features come back on the CPU; the object masks are made on the CPU, by
-    GNet-RGB's ``masker_weights`` for the "gnet" masker, None: the shipped ones)."""
+    GNet-RGB's ``masker_weights`` for the "gnet" masker, None: the shipped ones). ``rectifiers``:
+    (a name for where the poses came from, clip id -> its camera's ``Rectifier``): every clip's
+    frames are rectified by its own first (``clip_inputs``), cached apart in
+    ``features_<masker>[_<backbone>]_<name>.pt``, keyed by the poses too."""
     data, encoder_path = pathlib.Path(data), pathlib.Path(encoder_path)
     if masker not in MASKERS:
         raise ValueError(f"masker {masker!r}: expected one of {', '.join(MASKERS)}")
@@ -132,9 +145,15 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
     if masker_name == "gnet" and masker_weights is not None:  # a missing file: named before any work
         make_masker("gnet", weights=masker_weights)
     key = features_key(encoder_path, masker_name, backbone, backbone_weights, masker_weights)
-    cache = data / (f"features_{masker_name}.pt" if backbone == "ours" else f"features_{masker_name}_{backbone}.pt")
+    stem = f"features_{masker_name}" if backbone == "ours" else f"features_{masker_name}_{backbone}"
     clips = load_split(data, split)
     ids = [c.clip_id for c in clips]
+    by_clip = {}
+    if rectifiers is not None:
+        name, by_clip = rectifiers
+        stem += f"_{name}"
+        key += "-" + hashlib.sha256("".join(by_clip[cid].key() for cid in ids).encode()).hexdigest()[:16]
+    cache = data / f"{stem}.pt"
     cached = read_cache(cache)
     if cached is not None and cached["key"] == key:
         where = {cid: i for i, cid in enumerate(cached["clip_ids"])}
@@ -143,7 +162,8 @@ def extract_features(data: str | pathlib.Path, encoder_path: str | pathlib.Path 
             return {"clip_ids": ids, "masker": masker_name,
                     **{name: cached[name][rows].float() for name in ("frames", "vdm", "vdm_map")}}
     rows = [tuple(f.half() for f in encode_clip(extractor, *clip_inputs(data, clip, masker_name,
-                                                                        masker_weights=masker_weights)))
+                                                                        masker_weights=masker_weights,
+                                                                        rectifier=by_clip.get(clip.clip_id))))
             for clip in progress_bar(clips, desc=f"features ({masker_name} masks)", unit="clip",
                                      disable=not progress)]
     features = {"key": key, "masker": masker_name, "clip_ids": ids,  # (N, 30, D), (N, 2D), (N, D)

@@ -186,6 +186,14 @@ def sample_demo(seed: int, index: int, camera: CameraConfig, shifts: tuple[str, 
     return shifted_spec(spec, shifts, duration, X_WB)
 
 
+def filmed_from(record: dict, camera: CameraConfig) -> RigidTransform:
+    """X_WC, the demo camera's optical frame, that a written clip (its json ``record``) was
+    rendered from: the clip's draw (seed, index, shifts, ranges) made again by ``sample_demo``,
+    as a calibration measured when the clip was filmed would give it."""
+    return sample_demo(record["seed"], record["index"], camera, tuple(record.get("shifts", ())),
+                       record.get("ranges", "station")).X_WC
+
+
 def shifted_spec(spec: DemoSpec, shifts: tuple[str, ...], duration: float, X_WB: RigidTransform) -> DemoSpec:
     """``spec`` with the held-out ``shifts`` drawn (``shift_rng(spec.seed, name, 2,
     spec.index)``): ``duration`` (s) is the nominal one, ``X_WB`` the camera's unjittered pose."""
