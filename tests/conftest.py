@@ -94,3 +94,26 @@ def four_blocks(make_scenario) -> Scenario:
     """The four blocks with oracle perception and one demonstration (red on blue). Tests that
     change it must change a copy (``dataclasses.replace``)."""
     return make_scenario()
+
+
+@pytest.fixture
+def kill_after_checkpoints(monkeypatch):
+    """``kill_after_checkpoints(*counts)``: from then on every training checkpoint is written as
+    usual (``kit.fit``), and right after the ``counts``-th ones (1, 2, ...) the run is killed
+    (KeyboardInterrupt), as by a user's Ctrl-C; returns the list of the written checkpoints'
+    stages, which grows as they are written."""
+    from v2c_drake.kit import fit
+
+    def arm(*counts: int) -> list[str]:
+        real_save, stages = fit.save_checkpoint, []
+
+        def save_then_die(*args, **kwargs):
+            real_save(*args, **kwargs)
+            stages.append(kwargs["stage"])
+            if len(stages) in counts:
+                raise KeyboardInterrupt
+
+        monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
+        return stages
+
+    return arm

@@ -12,9 +12,10 @@ import pytest
 from pydrake.math import RotationMatrix
 
 from v2c_drake.apps import cli
-from v2c_drake.apps.calibration_eval import TABLE_REGION, demo_camera_pose, moved_pose
+from v2c_drake.apps.calibration_eval import TABLE_REGION, moved_pose
 from v2c_drake.apps.demo_data import render_board_view, render_demo
 from v2c_drake.calibration import Rectifier, TableView, estimate_camera_pose, table_error
+from v2c_drake.planning.grasp_pose import CameraModel
 from v2c_drake.scenario import CalibrationBoard
 from v2c_drake.synth import demos
 
@@ -34,8 +35,11 @@ def scenario_file(scenario_yaml, tmp_path):
 
 
 def intrinsics(scenario) -> np.ndarray:
-    color, _ = scenario.demo_camera.MakeCameras()
-    return color.core().intrinsics().intrinsic_matrix()
+    return CameraModel.from_config(scenario.demo_camera).K
+
+
+def demo_camera_pose(scenario):
+    return CameraModel.from_config(scenario.demo_camera).X_WC
 
 
 @pytest.mark.parametrize("moved", [None, 1, 2])
@@ -163,8 +167,7 @@ def test_a_moved_clip_rectified_by_the_pose_it_was_filmed_from_looks_as_from_the
     nominal = dataclasses.replace(moved, X_WC=camera.X_PB.GetDeterministicValue(), shifts=())
     X_WC = demos.filmed_from({"seed": 1000, "index": 2, "shifts": ["demo_camera"]}, camera)
     assert np.array_equal(X_WC.GetAsMatrix4(), moved.X_WC.GetAsMatrix4())
-    color, _ = camera.MakeCameras()
-    rectify = Rectifier(color.core().intrinsics().intrinsic_matrix(), X_WC)
+    rectify = Rectifier(CameraModel.from_config(camera).K, X_WC)
     filmed, seen_nominally = render_demo(moved, camera).frames[0], render_demo(nominal, camera).frames[0]
     difference = lambda a: float(np.abs(a.astype(int) - seen_nominally.astype(int)).mean())
     assert difference(rectify(filmed)) < difference(filmed) / 2

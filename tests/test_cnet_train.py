@@ -13,7 +13,6 @@ from v2c_drake.apps.cli import main
 from v2c_drake.cnet import features, train
 from v2c_drake.cnet.encoder import FrameEncoder
 from v2c_drake.cnet.model import CNet, with_model
-from v2c_drake.kit import fit
 from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.optim import OptimizerConfig
 from v2c_drake.kit.recipes import recipe_sha256
@@ -45,21 +44,10 @@ def caption_recipe(encoder, epochs: int, model: str = "cnet") -> train.CaptionRe
     return dataclasses.replace(recipe, model=with_model(recipe.model, model))
 
 
-def kill_after_first_checkpoint(monkeypatch):
-    real_save = fit.save_checkpoint
-
-    def save_then_die(*args, **kwargs):
-        real_save(*args, **kwargs)
-        monkeypatch.undo()
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
-
-
-def test_training_lowers_the_loss_and_resumes(tiny, monkeypatch):
+def test_training_lowers_the_loss_and_resumes(tiny, kill_after_checkpoints):
     data, encoder, root = tiny
     out = root / "cnet.pt"
-    kill_after_first_checkpoint(monkeypatch)
+    kill_after_checkpoints(1)
     with pytest.raises(KeyboardInterrupt):
         train.train_caption_model(data, out, caption_recipe(encoder, 3), progress=False)
     assert checkpoint_path(out).is_file() and not out.exists()
@@ -71,21 +59,21 @@ def test_training_lowers_the_loss_and_resumes(tiny, monkeypatch):
     assert checkpoint_path(out).is_file()  # kept: a rerun with more epochs extends the run
 
 
-def test_a_killed_caption_run_resumes_bit_exactly(tiny, tmp_path, monkeypatch):
+def test_a_killed_caption_run_resumes_bit_exactly(tiny, tmp_path, kill_after_checkpoints):
     data, encoder, _ = tiny
     recipe = caption_recipe(encoder, 2)  # dropout 0.2: the global RNG matters
     train.train_caption_model(data, tmp_path / "whole.pt", recipe, progress=False)
-    kill_after_first_checkpoint(monkeypatch)
+    kill_after_checkpoints(1)
     with pytest.raises(KeyboardInterrupt):
         train.train_caption_model(data, tmp_path / "killed.pt", recipe, progress=False)
     train.train_caption_model(data, tmp_path / "killed.pt", recipe, progress=False)
     assert same_weights(CNet.load(tmp_path / "whole.pt"), CNet.load(tmp_path / "killed.pt"))
 
 
-def test_a_killed_encoder_run_resumes_bit_exactly(tiny, tmp_path, monkeypatch):
+def test_a_killed_encoder_run_resumes_bit_exactly(tiny, tmp_path, kill_after_checkpoints):
     data = tiny[0]
     recipe = train.EncoderRecipe(epochs=2, masker="ground_truth")
-    kill_after_first_checkpoint(monkeypatch)
+    kill_after_checkpoints(1)
     with pytest.raises(KeyboardInterrupt):
         train.train_encoder(data, tmp_path / "killed.pt", recipe, progress=False)
     train.train_encoder(data, tmp_path / "killed.pt", recipe, progress=False)

@@ -27,7 +27,6 @@ from v2c_drake.detectors.multimodal import Crop, MultiModalConfig, MultiModalGra
 from v2c_drake.errors import InputError
 from v2c_drake.gnet.grasp import Grasp, visible_objects
 from v2c_drake.gnet.model import GNet
-from v2c_drake.kit import fit
 from v2c_drake.kit.checkpoints import checkpoint_path
 from v2c_drake.kit.recipes import load_recipe, recipe_dict, recipe_sha256
 from v2c_drake.paths import CONFIGS_DIR, gnet_weights
@@ -130,22 +129,15 @@ def test_loader_workers_read_the_same_batches(name, data, recipes, tmp_path):
 
 
 @pytest.mark.parametrize("name", DETECTORS)
-def test_a_killed_run_resumes_bit_exactly(name, data, recipes, tmp_path, monkeypatch):
+def test_a_killed_run_resumes_bit_exactly(name, data, recipes, tmp_path, kill_after_checkpoints):
     """Killed after its first epoch and run again, a 2-epoch run ends with the weights and
     history of one never interrupted (the anchor detectors' minibatches come from the run's
     generator, so its state matters)."""
     recipe = tiny(name, recipes, epochs=2)
     history = detector_train.train(name, data, tmp_path / "whole.pt", recipe, **QUIET)
-    real_save = fit.save_checkpoint
-
-    def save_then_die(*args, **kwargs):
-        real_save(*args, **kwargs)
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
+    kill_after_checkpoints(1)
     with pytest.raises(KeyboardInterrupt):
         detector_train.train(name, data, tmp_path / "killed.pt", recipe, **QUIET)
-    monkeypatch.setattr(fit, "save_checkpoint", real_save)
     assert not (tmp_path / "killed.pt").exists()
     messages = []
     resumed = detector_train.train(name, data, tmp_path / "killed.pt", recipe, progress=False, log=messages.append)

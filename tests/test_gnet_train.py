@@ -89,23 +89,14 @@ def test_resume_continues_from_the_checkpoint(runs):
 
 
 @pytest.mark.parametrize("augment", [False, True])
-def test_a_killed_run_resumes_bit_exactly(data, tmp_path, monkeypatch, augment):
+def test_a_killed_run_resumes_bit_exactly(data, tmp_path, kill_after_checkpoints, augment):
     """Killed after the first joint epoch and again after the first classifier epoch, a run of
     2 + 2 epochs ends with the weights of one never interrupted, bit for bit."""
     dropout = dataclasses.replace(recipe(EpochCounts(2, 2), colour_augment=augment, table_augment=augment,
                                          blur_augment=augment), model=dataclasses.replace(
         TINY, classifier=dataclasses.replace(TINY.classifier, dropout=0.3)))  # the global RNG matters
     history = train(data, tmp_path / "whole.pt", dropout, **QUIET)
-    saves = []
-    real_save = fit.save_checkpoint
-
-    def save_then_die(*args, **kwargs):
-        real_save(*args, **kwargs)
-        saves.append(kwargs["stage"])
-        if len(saves) in (1, 3):
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
+    saves = kill_after_checkpoints(1, 3)
     for _ in range(2):
         with pytest.raises(KeyboardInterrupt):
             train(data, tmp_path / "killed.pt", dropout, **QUIET)
@@ -211,7 +202,7 @@ def test_the_paper_segnet_trains_a_step(data, tmp_path):
     config = dataclasses.replace(paper.train, batch_size=len(images))
     one_step = fit.Phase("joint", 1, config.batch_size, config.optimizer, config.schedule)
     history = fit.fit(run, one_step, images, gnet_train.joint_step(run, len(images), config),
-                      collate=gnet_train.collate, **QUIET)
+                      collate=gnet_train.collate, progress=False)
     assert history[0]["steps"] == 1 and math.isfinite(history[0]["loss"])
     assert not all(torch.equal(a, b) for a, b in zip(before, run.model.segnet.parameters()))
 

@@ -311,9 +311,9 @@ def toy_fit(run: fit.TrainingRun, epochs=(2, 2)) -> list[dict]:
 
     adam = OptimizerConfig("adam", lr=1e-2)
     fit.fit(run, fit.Phase("whole", epochs[0], 4, adam, ScheduleConfig("cosine")), data, step,
-            lambda: {"val_score": 0.5}, progress=False, log=lambda _: None)
+            lambda: {"val_score": 0.5}, progress=False)
     return fit.fit(run, fit.Phase("head", epochs[1], 4, adam, ScheduleConfig("cosine")), data, step,
-                   trains=run.model[2], progress=False, log=lambda _: None)
+                   trains=run.model[2], progress=False)
 
 
 def test_fit_trains_its_phases_in_order_and_records_each_epoch(tmp_path):
@@ -329,25 +329,18 @@ def test_fit_trains_its_phases_in_order_and_records_each_epoch(tmp_path):
     assert fit.describe(history[0], 2).startswith("whole epoch 1/2: loss ") and "(half " in fit.describe(history[0], 2)
 
 
-def test_a_run_killed_in_either_phase_resumes_bit_exactly(tmp_path, monkeypatch):
+def test_a_run_killed_in_either_phase_resumes_bit_exactly(tmp_path, kill_after_checkpoints):
     toy_fit(toy_run(tmp_path / "whole.ckpt"))
-    real_save, saves = fit.save_checkpoint, []
-
-    def save_then_die(*args, **kwargs):
-        real_save(*args, **kwargs)
-        saves.append(kwargs["stage"])
-        if len(saves) in (1, 3):
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(fit, "save_checkpoint", save_then_die)
+    saves = kill_after_checkpoints(1, 3)
     for _ in range(2):
         with pytest.raises(KeyboardInterrupt):
             toy_fit(toy_run(tmp_path / "killed.ckpt"))
     messages = []
     resumed = toy_run(tmp_path / "killed.ckpt", messages.append)
     toy_fit(resumed)
-    assert saves == ["whole", "whole", "head", "head"] and messages == [
-        f"resuming {tmp_path / 'killed.ckpt'} in phase head after epoch 1"]
+    assert saves == ["whole", "whole", "head", "head"]
+    assert messages[0] == f"resuming {tmp_path / 'killed.ckpt'} in phase head after epoch 1"
+    assert len(messages) == 2 and messages[1].startswith("head epoch 2/2: loss ")  # and its one epoch
     whole = toy_run(tmp_path / "whole.ckpt")
     toy_fit(whole)  # nothing left to train: the weights of the uninterrupted run's checkpoint
     assert all(torch.equal(a, b) for a, b in zip(whole.model.state_dict().values(),

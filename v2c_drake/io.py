@@ -98,6 +98,17 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
+def write_png(path: str | os.PathLike, image) -> None:
+    """An image as a PNG file, atomically: uint8 (H, W, 3) RGB, or (H, W) one channel (uint8 or
+    uint16). (OpenCV is imported here, not with this module, which every command loads.)"""
+    import cv2
+
+    ok, data = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image)
+    if not ok:
+        raise OSError(f"{path}: PNG encoding failed")
+    write_bytes_atomic(path, data.tobytes())
+
+
 def generated_files_main(files: Mapping[pathlib.Path, str], description: str, argv=None) -> int:
     """The command line of a generator of committed files (models/*/generate.py): writes each
     path's text (atomically), or with ``--check`` writes nothing and returns 1, naming the files

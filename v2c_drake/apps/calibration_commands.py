@@ -59,10 +59,9 @@ def read_image(path: str) -> np.ndarray:
 def _calibrate(args: argparse.Namespace) -> None:
     from pydrake.math import RollPitchYaw
 
-    import cv2
-
     from v2c_drake.calibration import TableView, estimate_camera_pose
-    from v2c_drake.io import atomic_path, write_text_atomic
+    from v2c_drake.io import write_png, write_text_atomic
+    from v2c_drake.planning.grasp_pose import CameraModel
 
     scenario = _scenario_with_board(args.scenario, args.board)
     rgb = read_image(args.image)
@@ -70,8 +69,7 @@ def _calibrate(args: argparse.Namespace) -> None:
     if rgb.shape[:2] != (camera.height, camera.width):
         raise InputError(f"{args.image}: {rgb.shape[1]}x{rgb.shape[0]} pixels, but {args.scenario}'s demo_camera "
                          f"is {camera.width}x{camera.height}: calibrate an image of that camera")
-    color, _ = camera.MakeCameras()
-    K = color.core().intrinsics().intrinsic_matrix()
+    K = CameraModel.from_config(camera).K
     found = estimate_camera_pose(rgb, K, scenario.calibration_board)
     if found is None:
         raise InputError(f"{args.image}: found fewer than two markers of the calibration board "
@@ -85,8 +83,7 @@ def _calibrate(args: argparse.Namespace) -> None:
           f"    rotation: !Rpy {{deg: {rpy}}}")
     if args.rectified:
         view = TableView()
-        with atomic_path(args.rectified) as tmp:
-            cv2.imwrite(str(tmp), cv2.cvtColor(view.rectify(rgb, K, found.X_WC), cv2.COLOR_RGB2BGR))
+        write_png(args.rectified, view.rectify(rgb, K, found.X_WC))
         print(f"Wrote {args.rectified}: the image on the table plane as if filmed from straight above "
               f"({view.pixels_per_m:.0f} pixels a metre)")
     if args.json:
@@ -97,25 +94,21 @@ def _calibrate(args: argparse.Namespace) -> None:
 
 
 def _data_board(args: argparse.Namespace) -> None:
-    import cv2
-
     from v2c_drake.apps.demo_data import render_board_view
     from v2c_drake.calibration import TEXTURE_PIXELS_PER_M, board_texture
-    from v2c_drake.io import atomic_path
+    from v2c_drake.io import write_png
     from v2c_drake.scenario import board_size
 
     scenario = _scenario_with_board(args.scenario, args.board)
     if args.view:
-        image = cv2.cvtColor(render_board_view(scenario), cv2.COLOR_RGB2BGR)
+        image = render_board_view(scenario)
         what = "the demo camera's view of the board on the table"
     else:
         image = board_texture(scenario.calibration_board)
         width, height = board_size(scenario.calibration_board)
         what = (f"the board to print at {width * 100:.1f} x {height * 100:.1f} cm "
                 f"({1000 / TEXTURE_PIXELS_PER_M:.1f} mm a pixel)")
-    with atomic_path(args.out) as tmp:
-        if not cv2.imwrite(str(tmp), image):
-            raise OSError(f"could not write {args.out}")
+    write_png(args.out, image)
     print(f"Wrote {args.out}: {what}")
 
 

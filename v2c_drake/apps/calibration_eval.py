@@ -17,29 +17,22 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from v2c_drake.apps.demo_data import render_board_view
 from v2c_drake.calibration import estimate_camera_pose, table_error
+from v2c_drake.planning.grasp_pose import CameraModel
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import Scenario
-from v2c_drake.shifts import DemoCameraShift, moved_camera, shift_rng
-from v2c_drake.synth.demos import REGION
+from v2c_drake.synth.demos import REGION, filmed_from
 
 TABLE_REGION = (tuple(REGION.x), tuple(REGION.y))  # m: where the demonstrations' objects stand
 
 
-def demo_camera_pose(scenario: Scenario) -> RigidTransform:
-    """X_WC of the scenario's demo camera's optical frame."""
-    camera = scenario.demo_camera
-    return camera.X_PB.GetDeterministicValue() @ camera.X_BC.GetDeterministicValue()
-
-
 def moved_pose(scenario: Scenario, seed: int, index: int) -> RigidTransform:
     """The demo camera's pose in clip ``index`` of a ``demo_camera``-shifted set of ``seed``."""
-    return moved_camera(shift_rng(seed, "demo_camera", 2, index), demo_camera_pose(scenario), DemoCameraShift())
+    return filmed_from({"seed": seed, "index": index, "shifts": ["demo_camera"]}, scenario.demo_camera)
 
 
 def evaluate(scenario: Scenario, poses: int, seed: int, progress: bool = True) -> dict:
     """The report (module docstring): per pose its errors, and the summary over the poses."""
-    color, _ = scenario.demo_camera.MakeCameras()
-    K = color.core().intrinsics().intrinsic_matrix()
+    K = CameraModel.from_config(scenario.demo_camera).K
     rows = []
     for i in progress_bar(range(poses), desc="calibration", unit="pose", disable=not progress):
         X_WC = moved_pose(scenario, seed, i)

@@ -14,19 +14,24 @@ on ``demo_data.render_board_view``); "none", the frames as filmed (the camera's 
 
 from __future__ import annotations
 
-import json
 import pathlib
 
 import torch
 
+from v2c_drake.apps.demo_data import render_board_view
+from v2c_drake.calibration import Rectifier, estimate_camera_pose
 from v2c_drake.cnet.backbones import check_backbone_weights
 from v2c_drake.cnet.features import extract_features, vdm_features
 from v2c_drake.cnet.inference import predict
 from v2c_drake.cnet.metrics import SCORE_NAMES, caption_scores, command_accuracy
 from v2c_drake.cnet.model import CNet, model_name
-from v2c_drake.data.demo_clips import load_split
+from v2c_drake.data.demo_clips import clip_record, load_split
 from v2c_drake.errors import InputError
 from v2c_drake.paths import DEFAULT_SCENARIO, SHIPPED_WEIGHTS
+from v2c_drake.planning.grasp_pose import CameraModel
+from v2c_drake.progress import progress_bar
+from v2c_drake.scenario import load_scenario
+from v2c_drake.synth.demos import filmed_from
 
 PAPER = {"cnet": (0.510, 0.465, 0.775, 4.676), "v2c": (0.136, 0.365, 0.593, 1.437)}
 MODEL_LABELS = {"cnet": "CNet", "cnet_map": "CNet-map", "v2c": "V2C"}  # model.MODELS' names in tables
@@ -35,25 +40,18 @@ RECTIFY = ("none", "recorded", "board")
 
 def clip_rectifiers(data: pathlib.Path, clips, rectify: str, progress: bool = False):
     """(``rectify``, clip id -> ``calibration.Rectifier``) for ``extract_features``, or None for
-    "none" (module docstring). The camera is the station's demo camera (``synth.demos.demo_camera``),
-    the board the default scenario's."""
-    from v2c_drake.apps.demo_data import render_board_view
-    from v2c_drake.calibration import Rectifier, estimate_camera_pose
-    from v2c_drake.progress import progress_bar
-    from v2c_drake.scenario import load_scenario
-    from v2c_drake.synth.demos import filmed_from
-
+    "none" (module docstring). The camera and the board are the default scenario's (the station's
+    demo camera, which films every data set's clips)."""
     if rectify not in RECTIFY:
         raise InputError(f"--rectify {rectify}: allowed {', '.join(RECTIFY)}")
     if rectify == "none":
         return None
     scenario = load_scenario(DEFAULT_SCENARIO)
     camera = scenario.demo_camera
-    color, _ = camera.MakeCameras()
-    K = color.core().intrinsics().intrinsic_matrix()
+    K = CameraModel.from_config(camera).K
     poses = {}
     for clip in progress_bar(clips, desc=f"camera poses ({rectify})", unit="clip", disable=not progress):
-        X_WC = filmed_from(json.loads((data / "clips" / f"{clip.clip_id}.json").read_text()), camera)
+        X_WC = filmed_from(clip_record(data, clip.clip_id), camera)
         if rectify == "board":
             found = estimate_camera_pose(render_board_view(scenario, X_WC), K, scenario.calibration_board)
             if found is None:

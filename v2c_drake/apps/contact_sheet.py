@@ -15,7 +15,7 @@ import numpy as np
 from v2c_drake.cnet.inference import VdmViews
 from v2c_drake.gnet.draw import draw_grasps
 from v2c_drake.gnet.grasp import Grasp
-from v2c_drake.io import atomic_path
+from v2c_drake.io import write_png
 
 TILE = 180  # height of each picture (pixels)
 
@@ -57,5 +57,4 @@ def write_sheet(path: str, rows: list[np.ndarray]) -> None:
     width = max(row.shape[1] for row in rows)
     padded = [cv2.copyMakeBorder(r, 0, 0, 0, width - r.shape[1], cv2.BORDER_CONSTANT,
                                  value=(255, 255, 255)) for r in rows]
-    with atomic_path(path) as tmp:
-        cv2.imwrite(str(tmp), cv2.cvtColor(np.concatenate(padded, axis=0), cv2.COLOR_RGB2BGR))
+    write_png(path, np.concatenate(padded, axis=0))

@@ -25,6 +25,7 @@ from pydrake.systems.sensors import CameraConfig
 from v2c_drake.calibration import add_board
 from v2c_drake.errors import InputError
 from v2c_drake.parallel import default_workers, run_workers, worker_shards
+from v2c_drake.planning.grasp_pose import CameraModel
 from v2c_drake.progress import progress_bar
 from v2c_drake.scenario import Scenario
 from v2c_drake.shifts import (DEMO_RANGES, check_same_shifts, check_shifts, line_blur, motion_blur,
@@ -40,6 +41,12 @@ def _square(image: np.ndarray) -> np.ndarray:
     h, w = image.shape[:2]
     s = min(h, w)
     return image[(h - s) // 2:(h - s) // 2 + s, (w - s) // 2:(w - s) // 2 + s]
+
+
+def add_station_table(parser: Parser) -> None:
+    """The station's plain table (``synth.visual_sdf``'s visual model), welded to the world."""
+    (table,) = parser.AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
+    parser.plant().WeldFrames(parser.plant().world_frame(), parser.plant().GetFrameByName("table_top", table))
 
 
 def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
@@ -60,8 +67,7 @@ def render_demo(spec: DemoSpec, camera: CameraConfig) -> DemoClip:
         elif spec.table_seed is not None:
             add_table_top(plant, *training_table_top(np.random.default_rng(spec.table_seed)), pathlib.Path(folder))
         else:
-            (table,) = parser.AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
-            plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
+            add_station_table(parser)
         clip = _render_frames(spec, camera, builder, parser)
     if "noise" in renderer_shifts:
         clip.frames = motion_blur(clip.frames, renderer_shifts["noise"])
@@ -193,8 +199,7 @@ def render_board_view(scenario: Scenario, X_WC: RigidTransform | None = None) ->
     plant, scene_graph = builder.plant(), builder.scene_graph()
     scene_graph.AddRenderer(camera.renderer_name, MakeRenderEngineVtk(RenderEngineVtkParams(
         default_clear_color=list(camera.background.rgba[:3]))))
-    (table,) = Parser(plant).AddModelsFromString(visual_sdf(TABLE, "table"), "sdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
+    add_station_table(Parser(plant))
     with tempfile.TemporaryDirectory(prefix="v2c_board_") as folder:
         add_board(plant, scenario.calibration_board, pathlib.Path(folder))
         plant.Finalize()
@@ -202,6 +207,6 @@ def render_board_view(scenario: Scenario, X_WC: RigidTransform | None = None) ->
         context = diagram.CreateDefaultContext()
         color_camera, _ = camera.MakeCameras()
         if X_WC is None:
-            X_WC = camera.X_PB.GetDeterministicValue() @ camera.X_BC.GetDeterministicValue()
+            X_WC = CameraModel.from_config(camera).X_WC
         query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
         return query.RenderColorImage(color_camera, scene_graph.world_frame_id(), X_WC).data[:, :, :3].copy()

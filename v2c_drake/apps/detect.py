@@ -13,7 +13,7 @@ from v2c_drake.errors import InputError
 from v2c_drake.gnet.draw import draw_grasps
 from v2c_drake.gnet.grasp import Grasp
 from v2c_drake.gnet.model import GNet
-from v2c_drake.io import atomic_path, native_stderr_silenced
+from v2c_drake.io import native_stderr_silenced, write_png
 from v2c_drake.kit.devices import cpu_interface, resolve_device
 
 
@@ -64,6 +64,5 @@ def detect_and_draw(source: str, out: str | pathlib.Path, weights: str | pathlib
                          "or use --input rgb")
     with cpu_interface(model.segnet, model.classifier):
         grasps = model.detect(rgb, depth).grasps
-    with atomic_path(out) as tmp:
-        cv2.imwrite(str(tmp), cv2.cvtColor(draw_grasps(rgb, grasps), cv2.COLOR_RGB2BGR))
+    write_png(out, draw_grasps(rgb, grasps))
     return grasps

@@ -256,8 +256,7 @@ def train_encoder(data: str | pathlib.Path | list[str | pathlib.Path],
                                          loss_counts(visible[batch.indices], classes[batch.indices]))}
 
     phase = Phase("encoder", recipe.epochs, recipe.batch_size, recipe.optimizer, recipe.schedule)
-    history = fit(run, phase, torch.utils.data.TensorDataset(images, visible, classes), step, progress=progress,
-                  log=log)
+    history = fit(run, phase, torch.utils.data.TensorDataset(images, visible, classes), step, progress=progress)
     if proc.main:
         save_weights(out, run.model, recorded)
     proc.barrier()  # the weights are there for every process
@@ -339,7 +338,7 @@ def train_caption_model(data: str | pathlib.Path | list[str | pathlib.Path], out
     phase = Phase(recipe.name, recipe.epochs, recipe.batch_size, recipe.optimizer, recipe.schedule,
                   recipe.grad_clip)
     history = fit(run, phase, torch.utils.data.TensorDataset(frames, vdm, captions), step, evaluate,
-                  progress=progress, log=log)
+                  progress=progress)
     if proc.main:
         run.model.save(out, recipe=recorded)
     proc.barrier()  # the weights are there for every process

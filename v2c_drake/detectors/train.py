@@ -258,8 +258,7 @@ def train(detector: str, data: str | pathlib.Path, out: str | pathlib.Path, reci
 
     phase = Phase(STAGE, config.epochs, config.batch_size, config.optimizer, config.schedule, config.clip)
     evaluate = lambda: {"val_loss": validation_loss(run.model, val_set, config.batch_size)}
-    history = fit(run, phase, train_set, step, evaluate, loader_workers=loader_workers, progress=progress,
-                  log=log)
+    history = fit(run, phase, train_set, step, evaluate, loader_workers=loader_workers, progress=progress)
     run.model.eval()
     if proc.main:
         save_weights(out, run.model, recorded)

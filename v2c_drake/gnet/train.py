@@ -376,17 +376,16 @@ def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe,
                 "init": None if init is None else init.name}
     run = start_run(checkpoint_path(out), settings, recorded, config.seed, lambda: GNet(recipe.model), proc, log)
     model = run.model
-    joint = Phase("joint", counts.epochs, config.batch_size, config.optimizer, config.schedule)
-    run.resume(joint)
     if run.fresh and init is not None:
         start = GNet.load(init)
         if (start.config.segnet, start.config.classifier) != (recipe.model.segnet, recipe.model.classifier):
             raise InputError(f"{init}: its SegNet or classifier differs from the network being trained")
         model.load_state_dict(start.state_dict())
         log(f"starting from the weights of {init}")
+    joint = Phase("joint", counts.epochs, config.batch_size, config.optimizer, config.schedule)
     fit(run, joint, train_set, joint_step(run, len(train_set), config), collate=collate,
         evaluate=lambda: {"val_foreground_iou": quick_foreground_iou(model, val_set, config.val_images)},
-        loader_workers=loader_workers, progress=progress, log=log)
+        loader_workers=loader_workers, progress=progress)
     c = config.classifier
     classifier = Phase("classifier", counts.classifier_epochs, c.batch_size, c.optimizer, c.schedule)
     if run.resume(classifier, model.classifier.parameters()) < classifier.epochs:
@@ -398,7 +397,7 @@ def train_stage(data: str | pathlib.Path, out: pathlib.Path, recipe: GNetRecipe,
         fit(run, classifier, torch.utils.data.TensorDataset(crops, labels),
             classifier_step(run, config.colour_augment), trains=model.classifier,
             evaluate=lambda: {"crop_accuracy": crop_accuracy(model, val_crops, val_labels)},
-            progress=progress, log=log)
+            progress=progress)
     model.eval()
     if proc.main:
         model.save(out, recipe=recorded)

@@ -124,7 +124,7 @@ def start_run(ckpt_path: pathlib.Path, settings: dict, recipe: dict, seed: int,
     """A run, fresh or to resume: the checkpoint at ``ckpt_path`` read first (refused when its
     ``settings`` differ: ``load_checkpoint``), then every random state seeded with ``seed`` and
     the network made by ``build()`` on ``proc``'s device. ``recipe``: the recipe dict the
-    checkpoints record; ``log``: where resuming is said."""
+    checkpoints record; ``log``: where the run says its resume and its epochs."""
     ckpt = load_checkpoint(ckpt_path, settings)
     generator = seed_everything(seed)
     return TrainingRun(proc.prepare(build()), generator, proc, ckpt_path, settings, recipe, ckpt, log)
@@ -132,20 +132,19 @@ def start_run(ckpt_path: pathlib.Path, settings: dict, recipe: dict, seed: int,
 
 def fit(run: TrainingRun, phase: Phase, data: torch.utils.data.Dataset, step: Callable[[Batch], dict],
         evaluate: Callable[[], dict] | None = None, *, trains: torch.nn.Module | None = None,
-        collate: Callable | None = None, loader_workers: int = 0, progress: bool = True,
-        log: Callable = print) -> list[dict]:
+        collate: Callable | None = None, loader_workers: int = 0, progress: bool = True) -> list[dict]:
     """Trains ``run`` through ``phase``'s epochs not yet done (``TrainingRun.resume``) over
     ``data`` (items collated by ``collate``; None: torch's default) and returns the run's history.
 
     Each epoch: ``trains`` (the part of the model the phase trains, its parameters the
-    optimiser's; None: the whole model) in training mode, the rest in eval mode; the items in an order drawn from the
-    run's generator, cut into global batches of ``phase.batch_size``, this process's share of
+    optimiser's; None: the whole model) in training mode, the rest in eval mode; the items in an
+    order drawn from the run's generator, cut into global batches of ``phase.batch_size``, this process's share of
     each read by a DataLoader of ``loader_workers`` worker processes (0: this one); for each, the
     step's rate set, ``step(Batch)``'s "loss" back-propagated and stepped; then the model in eval
     mode without gradients for ``evaluate()`` (main process only), and a record appended to the
     history: {"phase", "epoch", "loss" and "loss_<name>" (the means over the epoch's items, over
     all processes), the evaluation's entries, "steps" (optimiser steps), "seconds"},
-    checkpointed and logged."""
+    checkpointed and logged (``run.log``)."""
     proc = run.proc
     done = run.resume(phase, None if trains is None else trains.parameters())
     module = run.model if trains is None else trains
@@ -189,7 +188,7 @@ def fit(run: TrainingRun, phase: Phase, data: torch.utils.data.Dataset, step: Ca
                   **metrics, "steps": steps, "seconds": time.time() - t0}
         run.history, run.epoch = run.history + [record], epoch + 1
         run.save()
-        log(describe(record, phase.epochs))
+        run.log(describe(record, phase.epochs))
     return run.history
 
 

@@ -56,6 +56,12 @@ class CameraModel:
         return cls(width=config.width, height=config.height, fx=config.focal_x(),
                    fy=config.focal_y(), cx=float(cx), cy=float(cy), X_WC=X_WB @ X_BC)
 
+    @property
+    def K(self) -> np.ndarray:
+        """The 3 x 3 intrinsic matrix (pixels; the centre of pixel (0, 0) at (0.5, 0.5), as in
+        Drake's camera intrinsics)."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
 
 def pixel_to_world(u: float, v: float, depth_m: float, camera: CameraModel) -> np.ndarray:
     """p_W (m) of the point seen at pixel (u, v) (column, row) at depth ``depth_m`` along C's z."""

@@ -45,7 +45,6 @@ import json
 import math
 import pathlib
 
-import cv2
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.sensors import CameraConfig
@@ -55,7 +54,7 @@ from v2c_drake.commands import HANDS, Command
 from v2c_drake.data.iit_v2c import Clip, write_annotations
 from v2c_drake.data.splits import DEMOS_STREAM, SPLIT_NAMES, split_of
 from v2c_drake.errors import InputError
-from v2c_drake.io import write_bytes_atomic, write_text_atomic
+from v2c_drake.io import write_png, write_text_atomic
 from v2c_drake.paths import DEFAULT_SCENARIO
 from v2c_drake.scenario import (ObjectConfig, ObjectPlacement, PlacementRegion, Scenario,
                                 load_scenario, resolve_placements)
@@ -343,20 +342,13 @@ def hand_in_view(poses: dict[str, RigidTransform], X_CW: RigidTransform, intr) -
 # Files
 
 
-def _png(image: np.ndarray) -> bytes:
-    ok, data = cv2.imencode(".png", image)
-    if not ok:
-        raise RuntimeError("PNG encoding failed")
-    return data.tobytes()
-
-
 def write_demo(out: pathlib.Path, clip: DemoClip) -> None:
     """The clip's files under ``out/clips``; its json last (it marks the clip finished)."""
     spec = clip.spec
     clips = out / "clips"
     write_video(clips / f"{spec.clip_id}.mp4", clip.frames)
-    write_bytes_atomic(clips / f"{spec.clip_id}_first.png", _png(clip.first_instances))
-    write_bytes_atomic(clips / f"{spec.clip_id}_last.png", _png(clip.last_instances))
+    write_png(clips / f"{spec.clip_id}_first.png", clip.first_instances)
+    write_png(clips / f"{spec.clip_id}_last.png", clip.last_instances)
     record = {
         "clip_id": spec.clip_id, "seed": spec.seed, "index": spec.index,
         "command": spec.command, "hand": spec.hand, "fps": FPS,
