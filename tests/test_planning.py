@@ -156,13 +156,13 @@ def test_pick_and_place_trajectory_respects_limits_and_clears_the_table(ik):
     assert names == ["pre_grasp", "grasp", "close", "lift", "transport", "place", "release",
                      "retreat"]
     np.testing.assert_allclose(plan.desired_state(0.0)[:6], HOME, atol=1e-12)
-    for t in np.linspace(0.0, plan.duration, 600):
-        x = plan.desired_state(t)
+    states = [plan.desired_state(t) for t in np.linspace(0.0, plan.duration, 600)]
+    for x in states:
         q, v = x[:6], x[6:]
         assert np.all(q >= ik.lower) and np.all(q <= ik.upper)
         assert np.all(np.abs(v) <= config.speed_fraction * ik.velocity_limits + 1e-9)
-        for frame, point, z_min in CLEARANCE_POINTS:
-            assert ik.frame_position(frame, point, q)[2] > z_min - 0.002
+    z_min = np.array([z for _, _, z in CLEARANCE_POINTS])
+    assert np.all(ik.clearance_heights([x[:6] for x in states]) > z_min - 0.002)
     # The keyframes are reached: the grasp, and the place above the cup's rim.
     X = ik.tcp_pose(plan.desired_state(plan.keyframe_times["grasp"])[:6])
     np.testing.assert_allclose(X.translation(), grasp.X_WG.translation(), atol=2e-3)

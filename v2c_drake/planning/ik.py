@@ -79,12 +79,19 @@ class ArmIk:
         context = self._at(q)
         return self.plant.CalcRelativeTransform(context, self.plant.world_frame(), self._tcp)
 
-    def frame_position(self, frame_name: str, point: tuple[float, float, float],
-                       q: np.ndarray) -> np.ndarray:
-        """p_W (m) of ``point`` fixed in frame ``frame_name`` at joint angles ``q``."""
-        frame = self.plant.GetFrameByName(frame_name)
-        return self.plant.CalcPointsPositions(self._at(q), frame, np.reshape(point, (3, 1)),
-                                              self.plant.world_frame())[:, 0]
+    def clearance_heights(self, qs: list[np.ndarray]) -> np.ndarray:
+        """z (m, world frame) of each of ``CLEARANCE_POINTS`` at each of the joint angles ``qs``
+        (each 6, rad): (len(qs), len(CLEARANCE_POINTS)), all in one plant context (a path's
+        check asks for thousands)."""
+        context = self.plant.CreateDefaultContext()
+        world = self.plant.world_frame()
+        points = [(self.plant.GetFrameByName(name), np.reshape(point, (3, 1))) for name, point, _ in CLEARANCE_POINTS]
+        heights = np.empty((len(qs), len(points)))
+        for i, q in enumerate(qs):
+            self.plant.SetPositions(context, self._full(q))
+            for j, (frame, point) in enumerate(points):
+                heights[i, j] = self.plant.CalcPointsPositions(context, frame, point, world)[2, 0]
+        return heights
 
     def aligned_seed(self, X_WG: RigidTransform, q: np.ndarray) -> np.ndarray:
         """``q`` (6, rad) turned towards X_WG: the shoulder pan turned by the change in the tcp's

@@ -150,10 +150,10 @@ def check_path(ik: ArmIk, plan: ArmPlan, dt: float) -> None:
     """Raises PlanningFailure naming the keyframe whose segment takes a clearance point of the
     arm (``ik.CLEARANCE_POINTS``) more than 2 mm below its allowed height."""
     ends = sorted(plan.keyframe_times.items(), key=lambda item: item[1])
-    for t in np.minimum(np.arange(0.0, plan.duration + dt, dt), plan.duration):
-        q = plan.q.value(t)[:, 0]
-        for frame_name, point, z_min in CLEARANCE_POINTS:
-            z = ik.frame_position(frame_name, point, q)[2]
+    times = np.minimum(np.arange(0.0, plan.duration + dt, dt), plan.duration)
+    heights = ik.clearance_heights([plan.q.value(t)[:, 0] for t in times])  # (samples, points)
+    for t, row in zip(times, heights):
+        for (frame_name, _, z_min), z in zip(CLEARANCE_POINTS, row):
             if z < z_min - 0.002:
                 name = next(n for n, t_end in ends if t_end >= t - 1e-9)
                 raise PlanningFailure(f"the path there takes {frame_name} down to z = {z:.3f} m, "
